@@ -1,0 +1,1 @@
+//! The simulated hand-arm-object world (plant-sim).

@@ -1,0 +1,1 @@
+//! The control laws of the thesis as pure functions.

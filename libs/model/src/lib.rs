@@ -1,0 +1,1 @@
+//! Robot descriptions, kinematics, dynamics and tendon maps.

@@ -1,0 +1,1 @@
+//! iceoryx2 plumbing, executors, watchdogs for every handarm process.

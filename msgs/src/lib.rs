@@ -1,0 +1,1 @@
+//! Wire message types and service names of handarm (no logic).
