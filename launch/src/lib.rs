@@ -1,0 +1,166 @@
+//! The handarm launcher: one launch file starts the whole process set of DESIGN.md.
+//!
+//! - [`config`]: launch files (processes, rates, clock mode, named files), validated before
+//!   anything starts.
+//! - [`supervisor`]: starts the children, prefixes their log lines with their names and
+//!   keeps a log file per child, stops everything in order on Ctrl-C, and on a child's
+//!   death raises estop, stops the rest and names the child and its exit status.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use clap::Parser;
+
+pub mod config;
+pub mod supervisor;
+
+pub use config::{ClockMode, LaunchFile, ProcessSpec};
+pub use supervisor::{NoHooks, RunHooks, RunOptions, RunOutcome, Supervisor};
+
+/// Everything that can go wrong in a launch.
+#[derive(Debug, thiserror::Error)]
+pub enum LaunchError {
+    /// The launch file could not be read.
+    #[error("cannot read launch file {}", path.display())]
+    Read {
+        /// the file
+        path: PathBuf,
+        /// the I/O error
+        #[source]
+        source: std::io::Error,
+    },
+    /// The launch file is not valid TOML of the expected shape.
+    #[error("launch file {}: {message}", path.display())]
+    Parse {
+        /// the file
+        path: PathBuf,
+        /// what the parser said, with line and column
+        message: String,
+    },
+    /// The launch file parses but says something impossible.
+    #[error("launch file {}: {what}", path.display())]
+    Invalid {
+        /// the file
+        path: PathBuf,
+        /// what is wrong, naming the entry
+        what: String,
+    },
+    /// A process's executable does not exist or is not executable.
+    #[error("process {process:?}: binary {} not found or not executable (build it with `cargo build --release --workspace`, or pass --bin-dir)", path.display())]
+    MissingBinary {
+        /// the process entry
+        process: String,
+        /// the path looked at
+        path: PathBuf,
+    },
+    /// A process could not be started.
+    #[error("process {process:?}: cannot start {}", path.display())]
+    Spawn {
+        /// the process entry
+        process: String,
+        /// the executable
+        path: PathBuf,
+        /// the OS error
+        #[source]
+        source: std::io::Error,
+    },
+    /// A child exited while the run was going on.
+    #[error("process {process:?} died: {status}")]
+    ChildDied {
+        /// the child
+        process: String,
+        /// its exit status in words
+        status: String,
+    },
+    /// The run did not end within the launch file's timeout.
+    #[error("run timed out after {seconds} s")]
+    Timeout {
+        /// the limit
+        seconds: f64,
+    },
+    /// Any other I/O failure, with what was being done.
+    #[error("{what}")]
+    Io {
+        /// what the launcher was doing
+        what: String,
+        /// the I/O error
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Command line of `handarm-launch`.
+#[derive(Debug, Parser)]
+#[command(
+    name = "handarm-launch",
+    about = "Start a handarm process set from a launch file"
+)]
+pub struct Cli {
+    /// the launch file (TOML)
+    pub launch_file: PathBuf,
+    /// iceoryx2 domain for this run (default: the launch file's)
+    #[arg(long)]
+    pub domain: Option<String>,
+    /// folder of the process binaries (default: the launcher's own folder)
+    #[arg(long)]
+    pub bin_dir: Option<PathBuf>,
+    /// folder for this run's logs and summary (default: runs/<launch name>-<unix time>)
+    #[arg(long)]
+    pub run_dir: Option<PathBuf>,
+    /// do not echo the children's log lines
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Runs the launcher with its command line; the binary's `main` only maps the result to
+/// an exit code.
+pub fn lib_main(cli: Cli) -> Result<RunOutcome, LaunchError> {
+    let launch = LaunchFile::load(&cli.launch_file)?;
+    let domain = cli.domain.unwrap_or_else(|| launch.run.domain.clone());
+    if domain.is_empty() || !domain.chars().all(config::valid_domain_char) {
+        return Err(LaunchError::Invalid {
+            path: cli.launch_file.clone(),
+            what: format!("--domain {domain:?} must be ASCII letters, digits, '-' or '_'"),
+        });
+    }
+    let bin_dir = match cli.bin_dir {
+        Some(d) => d,
+        None => std::env::current_exe()
+            .ok()
+            .and_then(|p| p.parent().map(|d| d.to_owned()))
+            .unwrap_or_else(|| PathBuf::from(".")),
+    };
+    let run_dir = cli.run_dir.unwrap_or_else(|| {
+        let stem = cli
+            .launch_file
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "run".into());
+        let secs = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0);
+        PathBuf::from("runs").join(format!("{stem}-{secs}"))
+    });
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone()).map_err(|source| LaunchError::Io {
+            what: "installing the SIGINT/SIGTERM handler".into(),
+            source,
+        })?;
+    }
+    let opts = RunOptions {
+        domain,
+        bin_dir,
+        run_dir: run_dir.clone(),
+        echo: !cli.quiet,
+    };
+    let mut sup = Supervisor::start(&launch, &opts)?;
+    eprintln!(
+        "handarm-launch: started {} processes, logs in {}",
+        sup.pids().len(),
+        run_dir.display()
+    );
+    sup.run(&stop, &mut NoHooks)
+}
