@@ -1,0 +1,162 @@
+//! Wire codes: `u32` values on the wire, Rust enums at the edge.
+//!
+//! Zero is never a valid code, so that a zero-initialized sample is recognised as invalid.
+
+/// A `u32` on the wire that is not one of the documented values of its code.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UnknownCode {
+    /// Which code (the Rust enum's name).
+    pub code: &'static str,
+    /// The value received.
+    pub value: u32,
+}
+
+impl core::fmt::Display for UnknownCode {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "unknown {} code {}", self.code, self.value)
+    }
+}
+
+impl core::error::Error for UnknownCode {}
+
+macro_rules! wire_code {
+    (
+        $(#[$meta:meta])*
+        $name:ident { $( $(#[$vmeta:meta])* $variant:ident = $value:literal ),+ $(,)? }
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        #[repr(u32)]
+        pub enum $name {
+            $( $(#[$vmeta])* $variant = $value ),+
+        }
+
+        impl $name {
+            /// Every value of this code, in wire order.
+            pub const ALL: &'static [$name] = &[$($name::$variant),+];
+
+            /// The value on the wire.
+            pub const fn code(self) -> u32 {
+                self as u32
+            }
+        }
+
+        impl From<$name> for u32 {
+            fn from(v: $name) -> u32 {
+                v as u32
+            }
+        }
+
+        impl TryFrom<u32> for $name {
+            type Error = UnknownCode;
+            fn try_from(value: u32) -> Result<Self, UnknownCode> {
+                match value {
+                    $( $value => Ok($name::$variant), )+
+                    _ => Err(UnknownCode { code: stringify!($name), value }),
+                }
+            }
+        }
+    };
+}
+
+wire_code! {
+    /// State of a process, `ProcessStatus::state`.
+    ProcessState {
+        /// 1: set up, not yet cycling.
+        Starting = 1,
+        /// 2: cycling normally.
+        Running = 2,
+        /// 3: latched SAFE (see `ProcessStatus::safe_reason`); still cycling, commanding the
+        /// process's safe action.
+        Safe = 3,
+        /// 4: orderly shutdown in progress (signal or lockstep end).
+        Stopping = 4,
+    }
+}
+
+wire_code! {
+    /// Why a process latched SAFE, `ProcessStatus::safe_reason`.
+    SafeReason {
+        /// 1: not SAFE.
+        None = 1,
+        /// 2: an input was older than its freshness bound.
+        StaleInput = 2,
+        /// 3: an input never arrived within its freshness bound after start.
+        MissingInput = 3,
+        /// 4: an input carried NaN or infinity.
+        NonFinite = 4,
+        /// 5: an input was outside its valid range.
+        OutOfRange = 5,
+        /// 6: `system/estop` was raised.
+        Estop = 6,
+        /// 7: the lockstep protocol failed (lost clock, ack timeout).
+        LockstepFault = 7,
+        /// 8: the process's own cycle function reported a fault.
+        Internal = 8,
+    }
+}
+
+wire_code! {
+    /// Kind of a `sim/ack` sample, `SimAck::kind`.
+    AckKind {
+        /// 1: a participant announces itself and its period in ticks.
+        Register = 1,
+        /// 2: the participant finished its cycle of tick `SimAck::tick`.
+        Ack = 2,
+        /// 3: the participant leaves in order.
+        Bye = 3,
+    }
+}
+
+wire_code! {
+    /// Why `system/estop` was raised, `EStop::cause`.
+    EstopCause {
+        /// 1: an operator (or a test) asked for it.
+        Operator = 1,
+        /// 2: the launcher saw a child process die.
+        ProcessDied = 2,
+        /// 3: a process detected a fault it cannot handle locally.
+        Fault = 3,
+    }
+}
+
+wire_code! {
+    /// The clock mode a process runs under, `ProcessStatus::clock_mode`.
+    ClockModeCode {
+        /// 1: absolute CLOCK_MONOTONIC deadlines at the process's own rate.
+        Realtime = 1,
+        /// 2: simulated time, driven by `sim/clock`.
+        Lockstep = 2,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn round_trip<T>(all: &[T])
+    where
+        T: Copy + PartialEq + core::fmt::Debug + Into<u32> + TryFrom<u32, Error = UnknownCode>,
+    {
+        for &v in all {
+            let c: u32 = v.into();
+            assert_ne!(c, 0, "zero must stay invalid");
+            assert_eq!(T::try_from(c), Ok(v));
+        }
+        assert!(T::try_from(0).is_err());
+        assert!(T::try_from(999).is_err());
+    }
+
+    #[test]
+    fn codes_round_trip_and_reject_unknown() {
+        round_trip(ProcessState::ALL);
+        round_trip(SafeReason::ALL);
+        round_trip(AckKind::ALL);
+        round_trip(EstopCause::ALL);
+        round_trip(ClockModeCode::ALL);
+        assert_eq!(
+            SafeReason::try_from(42).unwrap_err().to_string(),
+            "unknown SafeReason code 42"
+        );
+    }
+}
