@@ -1,11 +1,14 @@
 //! Rigid-body velocity maps: the body Jacobian J_b at the contact points (2.5)-(2.7), its
 //! time derivative (2.88), the velocity transfer S_pb between two frames on one link
-//! (4.26), (4.56), and its linear restriction (4.59).
+//! (4.26), (4.56), its linear restriction (4.59), and the goal-frame integration (4.29).
 //!
 //! Twists are (v, w), linear first: v is the velocity of the frame origin, w the angular
 //! velocity, both projected on the same frame as the position vectors given.
 
-use nalgebra::{Matrix3, Matrix6, OMatrix, Rotation3, SMatrix, U6, Vector3, Vector6};
+use nalgebra::{
+    Isometry3, Matrix3, Matrix6, OMatrix, Rotation3, SMatrix, Translation3, U6, UnitQuaternion,
+    Vector3, Vector6,
+};
 
 /// The cross-product matrix [v x] (skew-symmetric), so that `skew(a) * b == a.cross(&b)`.
 pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
@@ -143,6 +146,17 @@ pub fn transfer_jacobian<const N: usize>(
     let lin = j_t.fixed_rows::<3>(0) + skew(r) * j_t.fixed_rows::<3>(3);
     j.fixed_rows_mut::<3>(0).copy_from(&lin);
     j
+}
+
+/// One step of the goal-frame integration (4.29) for a twist (v, w) held over `dt` s:
+/// x <- x + v dt, R <- exp([w dt x]) R. The rotation is composed as unit quaternions and
+/// renormalized every step, so R stays orthonormal over any number of steps.
+pub fn integrate_pose(pose: &Isometry3<f64>, twist: &Vector6<f64>, dt: f64) -> Isometry3<f64> {
+    let v = twist.fixed_rows::<3>(0).into_owned();
+    let w = twist.fixed_rows::<3>(3).into_owned();
+    let dq = UnitQuaternion::from_scaled_axis(w * dt);
+    let q = UnitQuaternion::new_normalize((dq * pose.rotation).into_inner());
+    Isometry3::from_parts(Translation3::from(pose.translation.vector + v * dt), q)
 }
 
 #[cfg(test)]
