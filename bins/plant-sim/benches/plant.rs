@@ -1,0 +1,2 @@
+//! Placeholder replaced below once the full plant exists.
+fn main() {}

@@ -1,0 +1,410 @@
+//! Joint-space multibody dynamics of the robot tree, (2.14):
+//! `A_r(q) qdd + B_r(q, qd) qd + C_r(q) = m - J_r^T F`,
+//! written here as `M(q) qdd + h(q, qd) = tau`.
+//!
+//! Each step the mass matrix `M` (CRBA) and the bias `h = B_r qd + C_r` (RNEA with qdd = 0)
+//! come from a [`Dynamics`] implementation (the model crate's `Tree` in the plant, small
+//! closed-form systems in tests). `M` is factorized in place by the branch-induced sparse
+//! `L^T L` factorization of Featherstone ("Efficient factorization of the joint-space inertia
+//! matrix for branched kinematic trees", IJRR 2005): for a tree, `M[i][j] != 0` only if
+//! one joint is an ancestor of the other, so the factor has no fill-in and the 22-DOF
+//! hand-arm tree (an arm chain carrying four 4-joint finger chains) costs a fraction of a
+//! dense Cholesky. All storage is allocated once in [`JointSpace::new`].
+//!
+//! ## Integrator
+//! Semi-implicit (symplectic) Euler: `qd' = qd + dt qdd(q, qd)`, then `q' = q + dt qd'`.
+//! It is first order but symplectic for separable systems, so with no damping the energy
+//! error oscillates, bounded, instead of drifting like explicit Euler; it needs one
+//! dynamics evaluation per step (RK4 would need four, and the budget is ~5 us a step).
+//! The dissipative, stiff-but-diagonal parts are *linearly implicit*: joint viscous friction,
+//! the slope of the regularized Coulomb friction and the limit-stop spring-damper enter as
+//! `(M + dt D + dt^2 K) dqd = dt (tau - h - dt K qd)`, which is unconditionally stable in
+//! them and keeps the tree sparsity (they are diagonal). The caller may add further
+//! stiffness/damping blocks (the tendons, see `finger`) to `M` before the solve, as long as
+//! they respect the tree pattern.
+
+use nalgebra::{DMatrix, Vector3};
+
+use crate::PlantError;
+
+/// A joint-space rigid multibody model: the mass matrix and the bias forces.
+pub trait Dynamics {
+    /// number of joints
+    fn dof(&self) -> usize;
+    /// parent of each joint in the tree, `None` for a joint on the fixed base; a parent
+    /// always has a smaller index than its child
+    fn parents(&self) -> Vec<Option<usize>>;
+    /// joint-space inertia matrix `M(q)` (full, symmetric), into `m` (dof x dof)
+    fn mass_matrix(&mut self, q: &[f64], m: &mut DMatrix<f64>);
+    /// bias forces `h(q, qd) = C(q, qd) qd + g(q)` (RNEA with qdd = 0), gravity in the
+    /// base frame of the tree, into `h` (dof)
+    fn bias(&mut self, q: &[f64], qd: &[f64], gravity: &Vector3<f64>, h: &mut [f64]);
+}
+
+/// Per-joint friction and limit stops.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointParams {
+    /// viscous friction, N m s/rad
+    pub viscous: f64,
+    /// Coulomb friction level, N m
+    pub coulomb: f64,
+    /// Coulomb regularization velocity, rad/s: `tau = -c tanh(qd / v)`
+    pub coulomb_velocity: f64,
+    /// lower and upper limit, rad
+    pub limits: (f64, f64),
+    /// stop stiffness beyond a limit, N m/rad
+    pub stop_stiffness: f64,
+    /// stop damping beyond a limit, N m s/rad
+    pub stop_damping: f64,
+}
+
+impl JointParams {
+    /// A frictionless, unlimited joint.
+    pub fn free() -> Self {
+        Self {
+            viscous: 0.0,
+            coulomb: 0.0,
+            coulomb_velocity: 1.0,
+            limits: (f64::NEG_INFINITY, f64::INFINITY),
+            stop_stiffness: 0.0,
+            stop_damping: 0.0,
+        }
+    }
+
+    /// Friction plus stop torque at (q, qd), and its damping `-d tau/d qd` and stiffness
+    /// `-d tau/d q` (for the linearly implicit step).
+    fn passive(&self, q: f64, qd: f64) -> (f64, f64, f64) {
+        let x = qd / self.coulomb_velocity;
+        let th = x.tanh();
+        let mut tau = -self.viscous * qd - self.coulomb * th;
+        let mut d = self.viscous + self.coulomb / self.coulomb_velocity * (1.0 - th * th);
+        let mut k = 0.0;
+        let pen = if q < self.limits.0 {
+            q - self.limits.0
+        } else if q > self.limits.1 {
+            q - self.limits.1
+        } else {
+            0.0
+        };
+        if pen != 0.0 {
+            // one-sided spring-damper; the damper never pulls the joint into the stop
+            let f = -self.stop_stiffness * pen - self.stop_damping * qd;
+            if f * pen <= 0.0 {
+                tau += f;
+                d += self.stop_damping;
+            } else {
+                tau -= self.stop_stiffness * pen;
+            }
+            k = self.stop_stiffness;
+        }
+        (tau, d, k)
+    }
+}
+
+/// In-place sparse `L^T L` factorization of a tree-structured SPD matrix (Featherstone 2005).
+/// On return the lower triangle of `m` holds `L` (with `M = L^T L`); the upper triangle is
+/// left untouched.
+pub fn ltl_factor(m: &mut DMatrix<f64>, parents: &[Option<usize>]) -> Result<(), PlantError> {
+    let n = parents.len();
+    for k in (0..n).rev() {
+        let pivot = m[(k, k)];
+        if pivot.is_nan() || pivot <= 0.0 {
+            return Err(PlantError::NotPositiveDefinite { joint: k, pivot });
+        }
+        let a = pivot.sqrt();
+        m[(k, k)] = a;
+        let mut i = parents[k];
+        while let Some(ii) = i {
+            m[(k, ii)] /= a;
+            i = parents[ii];
+        }
+        let mut i = parents[k];
+        while let Some(ii) = i {
+            let lki = m[(k, ii)];
+            let mut j = Some(ii);
+            while let Some(jj) = j {
+                m[(ii, jj)] -= lki * m[(k, jj)];
+                j = parents[jj];
+            }
+            i = parents[ii];
+        }
+    }
+    Ok(())
+}
+
+/// Solves `L^T L x = b` in place (`b` becomes `x`) with the factor of [`ltl_factor`].
+pub fn ltl_solve(l: &DMatrix<f64>, parents: &[Option<usize>], b: &mut [f64]) {
+    let n = parents.len();
+    // L^T y = b (upper triangular, from the leaves up)
+    for i in (0..n).rev() {
+        b[i] /= l[(i, i)];
+        let mut j = parents[i];
+        while let Some(jj) = j {
+            b[jj] -= l[(i, jj)] * b[i];
+            j = parents[jj];
+        }
+    }
+    // L x = y (lower triangular, from the root down)
+    for i in 0..n {
+        let mut j = parents[i];
+        while let Some(jj) = j {
+            b[i] -= l[(i, jj)] * b[jj];
+            j = parents[jj];
+        }
+        b[i] /= l[(i, i)];
+    }
+}
+
+/// State and preallocated storage of the joint-space integrator.
+#[derive(Debug, Clone)]
+pub struct JointSpace {
+    /// joint angles, rad
+    pub q: Vec<f64>,
+    /// joint velocities, rad/s
+    pub qd: Vec<f64>,
+    /// per-joint friction and stops
+    pub joints: Vec<JointParams>,
+    /// parent array of the tree
+    pub parents: Vec<Option<usize>>,
+    /// mass matrix, then its factor (with the implicit terms added)
+    pub(crate) m: DMatrix<f64>,
+    /// bias forces, then the right-hand side, then the velocity increment
+    pub(crate) rhs: Vec<f64>,
+    /// last passive (friction + stop) torques, N m
+    pub passive: Vec<f64>,
+}
+
+impl JointSpace {
+    /// Allocates everything for a model with `dyn_.dof()` joints.
+    pub fn new<D: Dynamics + ?Sized>(dyn_: &D, q0: &[f64], joints: Vec<JointParams>) -> Self {
+        let n = dyn_.dof();
+        assert_eq!(q0.len(), n, "q0 length");
+        assert_eq!(joints.len(), n, "joint params length");
+        let parents = dyn_.parents();
+        assert!(
+            parents
+                .iter()
+                .enumerate()
+                .all(|(i, p)| p.is_none_or(|p| p < i)),
+            "parent order"
+        );
+        Self {
+            q: q0.to_vec(),
+            qd: vec![0.0; n],
+            joints,
+            parents,
+            m: DMatrix::zeros(n, n),
+            rhs: vec![0.0; n],
+            passive: vec![0.0; n],
+        }
+    }
+
+    /// First half of a step: `M` into the matrix, `tau - h` plus the implicit passive terms
+    /// into the right-hand side. The caller may then add its own torques and implicit
+    /// blocks through [`JointSpace::add_torque`] and [`JointSpace::add_implicit`].
+    pub fn assemble<D: Dynamics + ?Sized>(
+        &mut self,
+        dyn_: &mut D,
+        gravity: &Vector3<f64>,
+        tau: &[f64],
+        dt: f64,
+    ) {
+        dyn_.mass_matrix(&self.q, &mut self.m);
+        dyn_.bias(&self.q, &self.qd, gravity, &mut self.rhs);
+        for i in 0..self.q.len() {
+            let (tp, d, k) = self.joints[i].passive(self.q[i], self.qd[i]);
+            self.passive[i] = tp;
+            self.rhs[i] = tau[i] + tp - self.rhs[i] - dt * k * self.qd[i];
+            self.m[(i, i)] += dt * d + dt * dt * k;
+        }
+    }
+
+    /// Adds a generalized force to joint `i` (after [`JointSpace::assemble`]).
+    pub fn add_torque(&mut self, i: usize, tau: f64) {
+        self.rhs[i] += tau;
+    }
+
+    /// Adds the linearly implicit terms of a stiffness `k` and damping `d` between joints
+    /// `i` and `j` (one of them an ancestor of the other, or `i == j`): the matrix gets
+    /// `dt d + dt^2 k`, the right-hand side `-dt k qd_j` (the explicit force itself must be
+    /// added with [`JointSpace::add_torque`]).
+    pub fn add_implicit(&mut self, i: usize, j: usize, k: f64, d: f64, dt: f64) {
+        let a = dt * d + dt * dt * k;
+        self.m[(i, j)] += a;
+        if i != j {
+            self.m[(j, i)] += a;
+        }
+        self.rhs[i] -= dt * k * self.qd[j];
+    }
+
+    /// Second half of a step: solve for the velocity increment, then semi-implicit Euler.
+    pub fn integrate(&mut self, dt: f64) -> Result<(), PlantError> {
+        ltl_factor(&mut self.m, &self.parents)?;
+        ltl_solve(&self.m, &self.parents, &mut self.rhs);
+        for i in 0..self.q.len() {
+            self.qd[i] += dt * self.rhs[i];
+            self.q[i] += dt * self.qd[i];
+        }
+        Ok(())
+    }
+
+    /// Kinetic energy `1/2 qd^T M qd` (allocates a mass matrix: for tests and diagnostics).
+    pub fn kinetic_energy<D: Dynamics + ?Sized>(&self, dyn_: &mut D) -> f64 {
+        let n = self.q.len();
+        let mut m = DMatrix::zeros(n, n);
+        dyn_.mass_matrix(&self.q, &mut m);
+        let qd = nalgebra::DVector::from_column_slice(&self.qd);
+        0.5 * qd.dot(&(&m * &qd))
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A planar double pendulum (point masses on massless rods) in the x-z plane, joint
+    /// axes along y, gravity along world -z: closed-form M and h.
+    #[derive(Debug, Clone)]
+    pub(crate) struct Pendulum2 {
+        pub(crate) m: [f64; 2],
+        pub(crate) l: [f64; 2],
+    }
+
+    impl Dynamics for Pendulum2 {
+        fn dof(&self) -> usize {
+            2
+        }
+        fn parents(&self) -> Vec<Option<usize>> {
+            vec![None, Some(0)]
+        }
+        fn mass_matrix(&mut self, q: &[f64], m: &mut DMatrix<f64>) {
+            let ([m1, m2], [l1, l2]) = (self.m, self.l);
+            let c2 = q[1].cos();
+            m[(0, 0)] = (m1 + m2) * l1 * l1 + m2 * l2 * l2 + 2.0 * m2 * l1 * l2 * c2;
+            m[(0, 1)] = m2 * l2 * l2 + m2 * l1 * l2 * c2;
+            m[(1, 0)] = m[(0, 1)];
+            m[(1, 1)] = m2 * l2 * l2;
+        }
+        fn bias(&mut self, q: &[f64], qd: &[f64], g: &Vector3<f64>, h: &mut [f64]) {
+            let ([m1, m2], [l1, l2]) = (self.m, self.l);
+            let s2 = q[1].sin();
+            let gz = -g.z;
+            // angles from the downward vertical
+            h[0] = -m2 * l1 * l2 * s2 * (2.0 * qd[0] * qd[1] + qd[1] * qd[1])
+                + (m1 + m2) * gz * l1 * q[0].sin()
+                + m2 * gz * l2 * (q[0] + q[1]).sin();
+            h[1] = m2 * l1 * l2 * s2 * qd[0] * qd[0] + m2 * gz * l2 * (q[0] + q[1]).sin();
+        }
+    }
+
+    impl Pendulum2 {
+        pub(crate) fn potential(&self, q: &[f64], gz: f64) -> f64 {
+            let ([m1, m2], [l1, l2]) = (self.m, self.l);
+            let z1 = -l1 * q[0].cos();
+            let z2 = z1 - l2 * (q[0] + q[1]).cos();
+            gz * (m1 * z1 + m2 * z2)
+        }
+    }
+
+    #[test]
+    fn double_pendulum_energy_is_conserved() {
+        let mut p = Pendulum2 {
+            m: [1.0, 0.5],
+            l: [0.3, 0.2],
+        };
+        let g = Vector3::new(0.0, 0.0, -9.81);
+        let mut js = JointSpace::new(&p, &[1.0, -0.5], vec![JointParams::free(); 2]);
+        let dt = 1e-4;
+        let e0 = js.kinetic_energy(&mut p) + p.potential(&js.q, 9.81);
+        let scale =
+            p.potential(&[std::f64::consts::PI, 0.0], 9.81) - p.potential(&[0.0, 0.0], 9.81);
+        let mut worst: f64 = 0.0;
+        for k in 0..100_000 {
+            js.assemble(&mut p, &g, &[0.0, 0.0], dt);
+            js.integrate(dt).expect("spd");
+            if k % 100 == 0 {
+                let e = js.kinetic_energy(&mut p) + p.potential(&js.q, 9.81);
+                worst = worst.max((e - e0).abs());
+            }
+        }
+        // chaotic motion for 10 s: energy error relative to the energy scale of the swing
+        assert!(worst / scale < 1e-3, "energy error {worst} of {scale}");
+    }
+
+    #[test]
+    fn viscous_friction_dissipates_and_stops_hold() {
+        let mut p = Pendulum2 {
+            m: [1.0, 0.5],
+            l: [0.3, 0.2],
+        };
+        let g = Vector3::new(0.0, 0.0, -9.81);
+        let jp = JointParams {
+            viscous: 0.3,
+            coulomb: 0.01,
+            coulomb_velocity: 0.01,
+            limits: (-0.1, 0.5),
+            stop_stiffness: 500.0,
+            stop_damping: 2.0,
+        };
+        let mut js = JointSpace::new(&p, &[0.4, 0.0], vec![jp; 2]);
+        let dt = 1e-4;
+        let mut min_q = f64::INFINITY;
+        for _ in 0..100_000 {
+            js.assemble(&mut p, &g, &[0.0, 0.0], dt);
+            js.integrate(dt).expect("spd");
+            min_q = min_q.min(js.q[0]);
+        }
+        // it swung, was damped, and the stop kept it near its limit
+        assert!(min_q < -0.1, "did not reach the stop: {min_q}");
+        assert!(min_q > -0.1 - 0.02, "stop did not hold: {min_q}");
+        assert!(
+            js.qd.iter().all(|v| v.abs() < 1e-2),
+            "not damped: {:?}",
+            js.qd
+        );
+    }
+
+    /// A random tree (parent of i uniformly among 0..i or none) and a random SPD matrix
+    /// with its sparsity pattern.
+    fn tree_and_matrix(seed: u64, n: usize) -> (Vec<Option<usize>>, DMatrix<f64>) {
+        let mut s = crate::noise::SplitMix64::new(seed);
+        let parents: Vec<Option<usize>> = (0..n)
+            .map(|i| {
+                if i == 0 || s.next_f64() < 0.2 {
+                    None
+                } else {
+                    Some((s.next_u64() % i as u64) as usize)
+                }
+            })
+            .collect();
+        // L lower with the tree pattern, M = L^T L
+        let mut l = DMatrix::zeros(n, n);
+        for i in 0..n {
+            l[(i, i)] = 0.5 + s.next_f64();
+            let mut j = parents[i];
+            while let Some(jj) = j {
+                l[(i, jj)] = s.next_f64() - 0.5;
+                j = parents[jj];
+            }
+        }
+        (parents, l.transpose() * l)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 128, failure_persistence: None, ..ProptestConfig::default() })]
+        #[test]
+        fn ltl_solves_like_dense_cholesky(seed in any::<u64>(), n in 1usize..23) {
+            let (parents, m) = tree_and_matrix(seed, n);
+            let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
+            let mut f = m.clone();
+            ltl_factor(&mut f, &parents).expect("spd");
+            let mut x = b.clone();
+            ltl_solve(&f, &parents, &mut x);
+            let dense = m.clone().cholesky().expect("spd").solve(&nalgebra::DVector::from_column_slice(&b));
+            for i in 0..n {
+                prop_assert!((x[i] - dense[i]).abs() < 1e-8 * (1.0 + dense[i].abs()), "{} vs {}", x[i], dense[i]);
+            }
+        }
+    }
+}

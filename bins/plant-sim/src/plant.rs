@@ -1,0 +1,554 @@
+//! The whole plant: arm + hand tree, finger drives, arm servo, box, table and support, and
+//! the fingertip contacts between them, advanced in fixed steps.
+//!
+//! One step (all forces from the state at the start of the step, then symplectic Euler):
+//! 1. the arm servo, at its own rate: gravity torques `g(q)` (RNEA with qd = qdd = 0) as
+//!    feed-forward, PI on the velocity error, torque held until the next servo cycle;
+//! 2. tendon tensions (4.65) and their joint torques `-A^T f` for each finger;
+//! 3. fingertip kinematics in world: `P_f` (2.109), `v_Pf = J_L qd` (2.114),
+//!    `w_pf = J_A qd` (2.116), with `J` over the arm and that finger's joints;
+//! 4. fingertip contacts (2.108)-(2.113), their joint torques `m_c = J_L^T F` (2.117) on the
+//!    arm *and* finger joints, and `-F` on the box (2.118)-(2.119);
+//! 5. box corner contacts with table and support;
+//! 6. motors (implicit in their speed terms, see `finger`), with the tendon load `B^T f`;
+//! 7. the tree (2.14) and the box (2.9) integrated (see `dynamics` and `object`).
+//!
+//! Frames: world <0> is the scene's frame (z up); the tree's base is the arm base, placed
+//! in world by `arm.base_position`/`base_rpy`, so gravity is rotated into it.
+
+use nalgebra::{
+    Isometry3, Matrix3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector4,
+};
+
+use handarm_model::{Chain, skew};
+
+use crate::PlantError;
+use crate::contact::{TipContact, TipContactParams, TipState};
+use crate::dynamics::{Dynamics, JointParams, JointSpace};
+use crate::finger::{FingerDrive, MotorParams, TendonParams};
+use crate::noise::{SplitMix64, measure};
+use crate::object::{Ground, RigidBox};
+use crate::scene::{Scene, SensorConfig};
+use crate::servo::ArmServo;
+
+/// Number of joints of the hand-arm tree: arm 6, then finger i at `6 + 4 i`.
+pub const DOF: usize = 22;
+
+/// Kinematic description of the hand-arm tree the plant needs for the fingertips.
+#[derive(Debug, Clone)]
+pub struct Kinematics {
+    /// arm chain, arm base -> flange
+    pub arm: Chain<6>,
+    /// tool offset, flange -> palm
+    pub tool: Isometry3<f64>,
+    /// finger chains, palm -> fingertip contact point; 0 is the thumb
+    pub fingers: [Chain<4>; 4],
+}
+
+/// Everything from the robot description the plant is built from.
+pub struct RobotParts {
+    /// kinematics for the fingertips
+    pub kinematics: Kinematics,
+    /// joint-space dynamics of the 22-joint tree (gravity in the arm base frame)
+    pub dynamics: Box<dyn Dynamics + Send>,
+    /// tendon data per finger
+    pub tendons: [TendonParams; 4],
+    /// the finger motor model
+    pub motor: MotorParams,
+}
+
+/// What the controllers (or a test) send to the plant each tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PlantInputs {
+    /// arm joint velocity references for the servo, rad/s
+    pub arm_qd_ref: [f64; 6],
+    /// per finger, motor duties in [-1, 1] (voltage fraction on the HS-81MG, see `finger`)
+    pub motor_cmd: [[f64; 5]; 4],
+    /// per finger, "open": release the fingertip contact and do not engage
+    pub open: [bool; 4],
+}
+
+/// Raw sensors of one finger (what `hw/finger/<i>/sensors` carries).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FingerSensors {
+    /// joint angles (Hall sensors), rad, quantized and noisy as the scene says
+    pub joint_angles: [f64; 4],
+    /// motor angles, rad, output shaft
+    pub motor_angles: [f64; 5],
+    /// motor velocities, rad/s
+    pub motor_velocities: [f64; 5],
+}
+
+/// Ground truth of one fingertip contact.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ContactTruth {
+    /// engaged
+    pub active: bool,
+    /// force of the fingertip on the object, world, N (the opposite of (2.108))
+    pub force: [f64; 3],
+    /// friction-cone margin atan(mu) - angle to the inward normal, rad
+    pub margin: f64,
+    /// slip events so far
+    pub slips: u64,
+}
+
+/// Ground truth of the world (what `sim/truth` carries).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Truth {
+    /// simulated time, s
+    pub time: f64,
+    /// object center of mass, world, m
+    pub object_position: [f64; 3],
+    /// object orientation, unit quaternion [x, y, z, w], body to world
+    pub object_orientation: [f64; 4],
+    /// object linear velocity, world, m/s
+    pub object_velocity: [f64; 3],
+    /// object angular velocity, world, rad/s
+    pub object_angular_velocity: [f64; 3],
+    /// per finger contact
+    pub contacts: [ContactTruth; 4],
+}
+
+/// The simulated world.
+pub struct Plant {
+    dt: f64,
+    steps: u64,
+    steps_per_tick: u64,
+    servo_every: u64,
+    gravity: Vector3<f64>,
+    gravity_base: Vector3<f64>,
+    base: Isometry3<f64>,
+    kin: Kinematics,
+    dynamics: Box<dyn Dynamics + Send>,
+    joints: JointSpace,
+    servo: ArmServo,
+    gravity_torque: Vec<f64>,
+    zeros: Vec<f64>,
+    tau: Vec<f64>,
+    drives: [FingerDrive; 4],
+    object: RigidBox,
+    ground: Ground,
+    tips: [TipContact; 4],
+    tip_params: TipContactParams,
+    rng: SplitMix64,
+    sensor_cfg: SensorConfig,
+    sensors: [FingerSensors; 4],
+    /// fingertip contact-point positions, world, of the last step
+    tip_positions: [Vector3<f64>; 4],
+}
+
+impl std::fmt::Debug for Plant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Plant")
+            .field("time", &self.time())
+            .field("q", &self.joints.q)
+            .finish_non_exhaustive()
+    }
+}
+
+fn iso(position: &[f64; 3], rpy: &[f64; 3]) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(position[0], position[1], position[2]),
+        UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]),
+    )
+}
+
+impl Plant {
+    /// Builds the plant from the robot parts and a (validated) scene.
+    pub fn from_parts(parts: RobotParts, scene: &Scene) -> Result<Plant, PlantError> {
+        let RobotParts {
+            kinematics: kin,
+            dynamics,
+            tendons,
+            motor,
+        } = parts;
+        if dynamics.dof() != DOF {
+            return Err(PlantError::Model {
+                what: format!("tree has {} joints, the plant needs {DOF}", dynamics.dof()),
+            });
+        }
+        let want: Vec<Option<usize>> = (0..DOF)
+            .map(|i| match i {
+                0 => None,
+                1..=5 => Some(i - 1),
+                _ if (i - 6) % 4 == 0 => Some(5),
+                _ => Some(i - 1),
+            })
+            .collect();
+        if dynamics.parents() != want {
+            return Err(PlantError::Model {
+                what: format!(
+                    "tree parents {:?}, expected arm chain then 4 finger chains on the wrist",
+                    dynamics.parents()
+                ),
+            });
+        }
+        let dt = scene.dt();
+        let mut q0 = vec![0.0; DOF];
+        q0[..6].copy_from_slice(&scene.arm.q0);
+        for (i, qf) in scene.hand.q0.iter().enumerate() {
+            q0[6 + 4 * i..10 + 4 * i].copy_from_slice(qf);
+        }
+        let mut params = Vec::with_capacity(DOF);
+        for (j, lim) in kin.arm.limits().iter().enumerate() {
+            let f = &scene.arm.friction;
+            params.push(JointParams {
+                viscous: f.viscous_at(j),
+                coulomb: f.coulomb_at(j),
+                coulomb_velocity: f.coulomb_velocity,
+                limits: (lim.lower, lim.upper),
+                stop_stiffness: scene.arm.stops.stiffness,
+                stop_damping: scene.arm.stops.damping,
+            });
+        }
+        for finger in &kin.fingers {
+            for (j, lim) in finger.limits().iter().enumerate() {
+                let f = &scene.hand.friction;
+                params.push(JointParams {
+                    viscous: f.viscous_at(j),
+                    coulomb: f.coulomb_at(j),
+                    coulomb_velocity: f.coulomb_velocity,
+                    limits: (lim.lower, lim.upper),
+                    stop_stiffness: scene.hand.stops.stiffness,
+                    stop_damping: scene.hand.stops.damping,
+                });
+            }
+        }
+        let joints = JointSpace::new(dynamics.as_ref(), &q0, params);
+        let drives = std::array::from_fn(|i| {
+            let q = Vector4::from_column_slice(&q0[6 + 4 * i..10 + 4 * i]);
+            FingerDrive::new(tendons[i].clone(), motor.clone(), &q, dt)
+        });
+        let base = iso(&scene.arm.base_position, &scene.arm.base_rpy);
+        let gravity = Vector3::from(scene.sim.gravity);
+        let steps_per_tick = u64::from(scene.steps_per_tick());
+        let servo_every = u64::from(scene.sim.rate_hz / scene.arm.servo.rate_hz);
+        let mut plant = Plant {
+            dt,
+            steps: 0,
+            steps_per_tick,
+            servo_every,
+            gravity,
+            gravity_base: base.rotation.inverse_transform_vector(&gravity),
+            base,
+            kin,
+            dynamics,
+            joints,
+            servo: ArmServo::new(scene.arm.servo.clone()),
+            gravity_torque: vec![0.0; DOF],
+            zeros: vec![0.0; DOF],
+            tau: vec![0.0; DOF],
+            drives,
+            object: RigidBox::from_scene(scene),
+            ground: Ground::from_scene(scene),
+            tips: Default::default(),
+            tip_params: TipContactParams {
+                k: scene.contact.fingertip_stiffness,
+                b: scene.contact.fingertip_damping,
+                capture: scene.contact.capture_distance,
+                force_floor: 1e-3,
+            },
+            rng: SplitMix64::new(scene.sim.seed),
+            sensor_cfg: scene.sensors.clone(),
+            sensors: Default::default(),
+            tip_positions: [Vector3::zeros(); 4],
+        };
+        plant.sample_sensors();
+        Ok(plant)
+    }
+
+    /// Integration step, s.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Simulated time, s (an exact multiple of the step).
+    pub fn time(&self) -> f64 {
+        self.steps as f64 * self.dt
+    }
+
+    /// Steps taken so far.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// World pose of the palm and the arm Jacobian (6 x 6, world, at the flange) with the
+    /// flange position.
+    fn arm_kinematics(&self) -> (Isometry3<f64>, SMatrix<f64, 6, 6>, Vector3<f64>) {
+        let qa = SVector::<f64, 6>::from_column_slice(&self.joints.q[..6]);
+        let (flange, ja) = self.kin.arm.fk_jacobian(&qa);
+        let r = self.base.rotation.to_rotation_matrix();
+        let mut jw = SMatrix::<f64, 6, 6>::zeros();
+        jw.fixed_view_mut::<3, 6>(0, 0)
+            .copy_from(&(r.matrix() * ja.fixed_view::<3, 6>(0, 0)));
+        jw.fixed_view_mut::<3, 6>(3, 0)
+            .copy_from(&(r.matrix() * ja.fixed_view::<3, 6>(3, 0)));
+        let flange_w = self.base * flange;
+        (flange_w * self.kin.tool, jw, flange_w.translation.vector)
+    }
+
+    /// World Jacobian (rows: linear, angular) of fingertip `i` over the arm joints (columns
+    /// 0..6) and its own joints (6..10), and the tip position, world.
+    fn tip_jacobian(
+        &self,
+        i: usize,
+        palm: &Isometry3<f64>,
+        ja: &SMatrix<f64, 6, 6>,
+        flange: &Vector3<f64>,
+    ) -> (Vector3<f64>, SMatrix<f64, 6, 10>) {
+        let qf = SVector::<f64, 4>::from_column_slice(&self.joints.q[6 + 4 * i..10 + 4 * i]);
+        let (tip, jf) = self.kin.fingers[i].fk_jacobian(&qf);
+        let p = (palm * tip).translation.vector;
+        let rp: Matrix3<f64> = *palm.rotation.to_rotation_matrix().matrix();
+        let mut j = SMatrix::<f64, 6, 10>::zeros();
+        // arm: v_tip = v_flange + w x (p - p_flange)
+        let lin = ja.fixed_view::<3, 6>(0, 0) - skew(&(p - flange)) * ja.fixed_view::<3, 6>(3, 0);
+        j.fixed_view_mut::<3, 6>(0, 0).copy_from(&lin);
+        j.fixed_view_mut::<3, 6>(3, 0)
+            .copy_from(&ja.fixed_view::<3, 6>(3, 0));
+        j.fixed_view_mut::<3, 4>(0, 6)
+            .copy_from(&(rp * jf.fixed_view::<3, 4>(0, 0)));
+        j.fixed_view_mut::<3, 4>(3, 6)
+            .copy_from(&(rp * jf.fixed_view::<3, 4>(3, 0)));
+        (p, j)
+    }
+
+    /// Advances one integration step under `inputs`.
+    pub fn step(&mut self, inputs: &PlantInputs) -> Result<(), PlantError> {
+        let dt = self.dt;
+        // 1. arm servo at its rate
+        if self.steps.is_multiple_of(self.servo_every) {
+            if self.servo.config.gravity_feedforward {
+                self.dynamics.bias(
+                    &self.joints.q,
+                    &self.zeros,
+                    &self.gravity_base,
+                    &mut self.gravity_torque,
+                );
+            }
+            let mut g = [0.0; 6];
+            g.copy_from_slice(&self.gravity_torque[..6]);
+            let mut qd = [0.0; 6];
+            qd.copy_from_slice(&self.joints.qd[..6]);
+            self.servo
+                .update(&inputs.arm_qd_ref, &qd, &g, dt * self.servo_every as f64);
+        }
+        self.tau.fill(0.0);
+        self.tau[..6].copy_from_slice(&self.servo.torque);
+        // 2. tendons
+        for i in 0..4 {
+            let q = Vector4::from_column_slice(&self.joints.q[6 + 4 * i..10 + 4 * i]);
+            let t = self.drives[i].joint_torques(&q);
+            for j in 0..4 {
+                self.tau[6 + 4 * i + j] += t[j];
+            }
+        }
+        // 3.-4. fingertips
+        let (palm, ja, flange) = self.arm_kinematics();
+        for i in 0..4 {
+            let (p, j) = self.tip_jacobian(i, &palm, &ja, &flange);
+            self.tip_positions[i] = p;
+            let mut qd = SVector::<f64, 10>::zeros();
+            qd.fixed_rows_mut::<6>(0)
+                .copy_from_slice(&self.joints.qd[..6]);
+            qd.fixed_rows_mut::<4>(6)
+                .copy_from_slice(&self.joints.qd[6 + 4 * i..10 + 4 * i]);
+            let tw = j * qd;
+            let tip = TipState {
+                p,
+                v: tw.fixed_rows::<3>(0).into(),
+                w: tw.fixed_rows::<3>(3).into(),
+            };
+            let f = self.tips[i].update(&self.tip_params, inputs.open[i], &mut self.object, &tip);
+            if self.tips[i].engaged {
+                let m = j.fixed_view::<3, 10>(0, 0).transpose() * f; // (2.117)
+                for c in 0..6 {
+                    self.tau[c] += m[c];
+                }
+                for c in 0..4 {
+                    self.tau[6 + 4 * i + c] += m[6 + c];
+                }
+            }
+        }
+        // 5. box on table and support
+        self.ground.apply_contacts(&mut self.object);
+        // 6. motors, against the tendon forces of the current state
+        for i in 0..4 {
+            let q = Vector4::from_column_slice(&self.joints.q[6 + 4 * i..10 + 4 * i]);
+            self.drives[i].step_motors(&inputs.motor_cmd[i], &q, dt);
+        }
+        // 7. tree and box
+        self.joints
+            .assemble(self.dynamics.as_mut(), &self.gravity_base, &self.tau, dt);
+        self.joints.integrate(dt)?;
+        self.object.integrate(&self.gravity, dt);
+        self.steps += 1;
+        Ok(())
+    }
+
+    /// Steps until the simulated time reaches `t` (s, rounded to a whole step), then samples
+    /// the sensors. A `t` in the past does nothing but the sampling.
+    pub fn advance_to(&mut self, t: f64, inputs: &PlantInputs) -> Result<(), PlantError> {
+        let target = (t / self.dt).round().max(0.0) as u64;
+        while self.steps < target {
+            self.step(inputs)?;
+        }
+        self.sample_sensors();
+        Ok(())
+    }
+
+    /// One sensor tick (`sim.rate_hz / sim.tick_hz` steps), then samples the sensors.
+    pub fn tick(&mut self, inputs: &PlantInputs) -> Result<(), PlantError> {
+        for _ in 0..self.steps_per_tick {
+            self.step(inputs)?;
+        }
+        self.sample_sensors();
+        Ok(())
+    }
+
+    /// Takes a new noisy, quantized sample of every finger sensor (the readers return it).
+    pub fn sample_sensors(&mut self) {
+        let c = &self.sensor_cfg;
+        for i in 0..4 {
+            let s = &mut self.sensors[i];
+            for j in 0..4 {
+                s.joint_angles[j] = measure(
+                    &mut self.rng,
+                    self.joints.q[6 + 4 * i + j],
+                    c.joint_angle_noise,
+                    c.joint_angle_quantum,
+                );
+            }
+            for j in 0..5 {
+                s.motor_angles[j] = measure(
+                    &mut self.rng,
+                    self.drives[i].alpha[j],
+                    0.0,
+                    c.motor_angle_quantum,
+                );
+                s.motor_velocities[j] = measure(
+                    &mut self.rng,
+                    self.drives[i].alpha_d[j],
+                    c.motor_velocity_noise,
+                    0.0,
+                );
+            }
+        }
+    }
+
+    /// Arm joint angles and velocities (encoders), rad, rad/s.
+    pub fn arm_state(&self) -> ([f64; 6], [f64; 6]) {
+        let mut q = [0.0; 6];
+        let mut qd = [0.0; 6];
+        q.copy_from_slice(&self.joints.q[..6]);
+        qd.copy_from_slice(&self.joints.qd[..6]);
+        (q, qd)
+    }
+
+    /// The last sensor sample of finger `i`.
+    pub fn finger_sensors(&self, i: usize) -> FingerSensors {
+        self.sensors[i]
+    }
+
+    /// True finger joint angles and velocities of finger `i`, rad, rad/s.
+    pub fn finger_state(&self, i: usize) -> ([f64; 4], [f64; 4]) {
+        let mut q = [0.0; 4];
+        let mut qd = [0.0; 4];
+        q.copy_from_slice(&self.joints.q[6 + 4 * i..10 + 4 * i]);
+        qd.copy_from_slice(&self.joints.qd[6 + 4 * i..10 + 4 * i]);
+        (q, qd)
+    }
+
+    /// Tendon tensions of finger `i` at the last step, N.
+    pub fn tendon_tensions(&self, i: usize) -> [f64; 6] {
+        self.drives[i].tension.into()
+    }
+
+    /// The drive (motors and tendons) of finger `i`.
+    pub fn drive(&self, i: usize) -> &FingerDrive {
+        &self.drives[i]
+    }
+
+    /// Arm servo torques being applied, N m, and how many servo cycles saturated.
+    pub fn servo_torques(&self) -> ([f64; 6], u64) {
+        (self.servo.torque, self.servo.saturations)
+    }
+
+    /// The box.
+    pub fn object(&self) -> &RigidBox {
+        &self.object
+    }
+
+    /// The box, to place it (tests, scenarios).
+    pub fn object_mut(&mut self) -> &mut RigidBox {
+        &mut self.object
+    }
+
+    /// Fingertip contact-point positions of the last step, world, m.
+    pub fn tip_positions(&self) -> [[f64; 3]; 4] {
+        self.tip_positions.map(Into::into)
+    }
+
+    /// Fingertip contact-point position of finger `i` at the current state, world, m.
+    pub fn tip_position(&self, i: usize) -> [f64; 3] {
+        let (palm, ja, flange) = self.arm_kinematics();
+        self.tip_jacobian(i, &palm, &ja, &flange).0.into()
+    }
+
+    /// The joint-space state (all 22 joints).
+    pub fn joints(&self) -> &JointSpace {
+        &self.joints
+    }
+
+    /// Mutable joint-space state, to set up test states.
+    pub fn joints_mut(&mut self) -> &mut JointSpace {
+        &mut self.joints
+    }
+
+    /// Ground truth of the world.
+    pub fn truth(&self) -> Truth {
+        let o = &self.object;
+        let q = o.rot.quaternion();
+        Truth {
+            time: self.time(),
+            object_position: o.x.into(),
+            object_orientation: [q.i, q.j, q.k, q.w],
+            object_velocity: o.v.into(),
+            object_angular_velocity: o.omega().into(),
+            contacts: std::array::from_fn(|i| {
+                let c = &self.tips[i];
+                ContactTruth {
+                    active: c.engaged,
+                    force: (-c.force).into(),
+                    margin: c.margin,
+                    slips: c.slips,
+                }
+            }),
+        }
+    }
+
+    /// Mechanical energy, J: tree and motor kinetic energy, tendon and stop elastic energy,
+    /// box kinetic and potential energy. The tree's gravitational potential is *not*
+    /// included (the dynamics interface has no link positions): compare energies only with
+    /// zero gravity on the robot. Allocates (diagnostics and tests only).
+    pub fn energy(&mut self) -> f64 {
+        let mut e = self.joints.kinetic_energy(self.dynamics.as_mut());
+        for (i, d) in self.drives.iter().enumerate() {
+            let q = Vector4::from_column_slice(&self.joints.q[6 + 4 * i..10 + 4 * i]);
+            e += d.kinetic_energy() + d.elastic_energy(&q);
+        }
+        for (j, p) in self.joints.joints.iter().enumerate() {
+            let q = self.joints.q[j];
+            let pen = if q < p.limits.0 {
+                q - p.limits.0
+            } else if q > p.limits.1 {
+                q - p.limits.1
+            } else {
+                0.0
+            };
+            e += 0.5 * p.stop_stiffness * pen * pen;
+        }
+        e += self.object.kinetic_energy() - self.object.mass * self.gravity.dot(&self.object.x);
+        e
+    }
+}

@@ -1,0 +1,586 @@
+//! Scene files: the initial state of the world and every physical constant that is not part
+//! of the robot description (`robots/`).
+//!
+//! A scene is TOML with `deny_unknown_fields` everywhere. [`Scene::from_toml_str`] parses
+//! and then [`Scene::validate`]s, so a bad value is refused with the dotted name of its field
+//! (`object.mass`, `sim.rate_hz`, ...). Units are SI, angles in radians, frames as named in
+//! each field; "world" is the inertial frame <0> of the thesis, z up.
+
+use std::path::Path;
+
+use serde::Deserialize;
+
+use crate::PlantError;
+
+/// One scene: world, initial robot state, object, contact and sensor parameters.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// integration and clock settings
+    pub sim: SimConfig,
+    /// arm placement, initial state, servo and joint friction
+    pub arm: ArmConfig,
+    /// hand initial state and joint friction
+    pub hand: HandConfig,
+    /// the manipulated box
+    pub object: ObjectConfig,
+    /// the table top
+    pub table: TableConfig,
+    /// the block the object is to be placed on
+    pub support: SupportConfig,
+    /// contact model constants
+    #[serde(default)]
+    pub contact: ContactConfig,
+    /// sensor quantization and noise
+    #[serde(default)]
+    pub sensors: SensorConfig,
+}
+
+/// Integration and clock settings.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// integration rate, Hz (10 kHz by default)
+    #[serde(default = "default_rate")]
+    pub rate_hz: u32,
+    /// sensor tick rate, Hz (the lockstep clock); `rate_hz` must be a multiple of it
+    #[serde(default = "default_tick")]
+    pub tick_hz: u32,
+    /// gravity, m/s^2, world frame
+    #[serde(default = "default_gravity")]
+    pub gravity: [f64; 3],
+    /// seed of the sensor-noise generator
+    #[serde(default)]
+    pub seed: u64,
+}
+
+/// Arm placement, initial state, servo and joint friction.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmConfig {
+    /// position of the arm base frame in world, m
+    pub base_position: [f64; 3],
+    /// orientation of the arm base frame in world, roll-pitch-yaw (x, then y, then z; fixed axes), rad
+    #[serde(default)]
+    pub base_rpy: [f64; 3],
+    /// initial joint angles, rad
+    pub q0: [f64; 6],
+    /// the PUMA's joint velocity servo
+    pub servo: ServoConfig,
+    /// joint friction
+    #[serde(default)]
+    pub friction: FrictionConfig,
+    /// joint limit stops
+    #[serde(default = "default_arm_stops")]
+    pub stops: StopConfig,
+}
+
+/// The PUMA's own joint velocity servo: PI with gravity feed-forward, torque limited.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServoConfig {
+    /// proportional gain on the velocity error, N m s/rad
+    pub kp: [f64; 6],
+    /// integral gain on the velocity error, N m/rad
+    pub ki: [f64; 6],
+    /// torque limits (symmetric), N m
+    pub torque_limit: [f64; 6],
+    /// servo rate, Hz (the integration rate must be a multiple of it)
+    #[serde(default = "default_servo_rate")]
+    pub rate_hz: u32,
+    /// use gravity feed-forward
+    #[serde(default = "default_true")]
+    pub gravity_feedforward: bool,
+}
+
+/// Joint friction: viscous plus regularized Coulomb, tau = -b qd - c tanh(qd / v).
+/// The lists have one entry per joint (6 for the arm, 4 for a finger); omitted means zero.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrictionConfig {
+    /// viscous coefficients, N m s/rad
+    #[serde(default)]
+    pub viscous: Vec<f64>,
+    /// Coulomb levels, N m
+    #[serde(default)]
+    pub coulomb: Vec<f64>,
+    /// regularization velocity of the Coulomb term, rad/s
+    #[serde(default = "default_coulomb_velocity")]
+    pub coulomb_velocity: f64,
+}
+
+impl Default for FrictionConfig {
+    fn default() -> Self {
+        Self {
+            viscous: Vec::new(),
+            coulomb: Vec::new(),
+            coulomb_velocity: default_coulomb_velocity(),
+        }
+    }
+}
+
+impl FrictionConfig {
+    /// Viscous coefficient of joint `i` (0 if the list is empty).
+    pub fn viscous_at(&self, i: usize) -> f64 {
+        self.viscous.get(i).copied().unwrap_or(0.0)
+    }
+    /// Coulomb level of joint `i` (0 if the list is empty).
+    pub fn coulomb_at(&self, i: usize) -> f64 {
+        self.coulomb.get(i).copied().unwrap_or(0.0)
+    }
+}
+
+/// Joint limit stops: a one-sided spring-damper beyond each limit of the robot description.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StopConfig {
+    /// stiffness, N m/rad
+    pub stiffness: f64,
+    /// damping, N m s/rad (acts only while beyond the limit)
+    pub damping: f64,
+}
+
+/// Hand initial state and joint friction.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HandConfig {
+    /// initial finger joint angles, rad, finger i = 0 thumb; motors start at B alpha = A q
+    pub q0: [[f64; 4]; 4],
+    /// finger joint friction (the same for the 4 fingers)
+    #[serde(default)]
+    pub friction: FrictionConfig,
+    /// joint limit stops of the finger joints
+    #[serde(default = "default_finger_stops")]
+    pub stops: StopConfig,
+}
+
+/// The manipulated rigid box.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectConfig {
+    /// edge lengths along the body axes, m
+    pub size: [f64; 3],
+    /// mass, kg (give exactly one of `mass` and `density`)
+    pub mass: Option<f64>,
+    /// density, kg/m^3 (give exactly one of `mass` and `density`)
+    pub density: Option<f64>,
+    /// principal inertia about the center of mass, body axes, kg m^2; default: uniform box
+    pub inertia: Option<[f64; 3]>,
+    /// friction coefficient against table, support and fingertips
+    pub mu: f64,
+    /// initial position of the center of mass, world, m
+    pub position: [f64; 3],
+    /// initial orientation, roll-pitch-yaw, rad
+    #[serde(default)]
+    pub rpy: [f64; 3],
+}
+
+/// The table top: the plane z = height in world.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TableConfig {
+    /// height of the table top, world z, m
+    pub height: f64,
+}
+
+/// The support block: a box lying on the table; its top face is a contact surface.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupportConfig {
+    /// position of the block center, world, m
+    pub position: [f64; 3],
+    /// rotation about world z, rad
+    #[serde(default)]
+    pub yaw: f64,
+    /// edge lengths, m
+    pub size: [f64; 3],
+}
+
+/// Contact model constants.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactConfig {
+    /// normal stiffness of one box corner against table or support, N/m
+    #[serde(default = "default_ground_k")]
+    pub ground_stiffness: f64,
+    /// normal damping of one corner, N s/m
+    #[serde(default = "default_ground_b")]
+    pub ground_damping: f64,
+    /// regularization velocity of the corner Coulomb friction, m/s
+    #[serde(default = "default_slip_velocity")]
+    pub slip_velocity: f64,
+    /// fingertip spring constant k of (2.108), N/m
+    #[serde(default = "default_tip_k")]
+    pub fingertip_stiffness: f64,
+    /// fingertip damper constant b of (2.108), N s/m
+    #[serde(default = "default_tip_b")]
+    pub fingertip_damping: f64,
+    /// a fingertip engages when closer than this to the object surface, m
+    #[serde(default = "default_capture")]
+    pub capture_distance: f64,
+}
+
+impl Default for ContactConfig {
+    fn default() -> Self {
+        Self {
+            ground_stiffness: default_ground_k(),
+            ground_damping: default_ground_b(),
+            slip_velocity: default_slip_velocity(),
+            fingertip_stiffness: default_tip_k(),
+            fingertip_damping: default_tip_b(),
+            capture_distance: default_capture(),
+        }
+    }
+}
+
+/// Sensor quantization and noise (Gaussian, seeded by `sim.seed`). Zero disables.
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorConfig {
+    /// finger joint angle (Hall sensor) quantum, rad
+    #[serde(default)]
+    pub joint_angle_quantum: f64,
+    /// finger joint angle noise standard deviation, rad
+    #[serde(default)]
+    pub joint_angle_noise: f64,
+    /// motor angle quantum, rad
+    #[serde(default)]
+    pub motor_angle_quantum: f64,
+    /// motor velocity noise standard deviation, rad/s
+    #[serde(default)]
+    pub motor_velocity_noise: f64,
+}
+
+fn default_rate() -> u32 {
+    10_000
+}
+fn default_tick() -> u32 {
+    1_000
+}
+fn default_servo_rate() -> u32 {
+    1_000
+}
+fn default_gravity() -> [f64; 3] {
+    [0.0, 0.0, -9.81]
+}
+fn default_true() -> bool {
+    true
+}
+fn default_coulomb_velocity() -> f64 {
+    0.01
+}
+fn default_arm_stops() -> StopConfig {
+    StopConfig {
+        stiffness: 2000.0,
+        damping: 20.0,
+    }
+}
+fn default_finger_stops() -> StopConfig {
+    StopConfig {
+        stiffness: 5.0,
+        damping: 0.01,
+    }
+}
+fn default_ground_k() -> f64 {
+    1.0e5
+}
+fn default_ground_b() -> f64 {
+    200.0
+}
+fn default_slip_velocity() -> f64 {
+    1.0e-3
+}
+fn default_tip_k() -> f64 {
+    2000.0
+}
+fn default_tip_b() -> f64 {
+    2.0
+}
+fn default_capture() -> f64 {
+    1.0e-3
+}
+
+/// Collects range checks with the field name of the first failure.
+struct Checker<'a> {
+    origin: &'a str,
+}
+
+impl Checker<'_> {
+    fn fail(&self, field: &str, value: impl std::fmt::Debug, reason: &'static str) -> PlantError {
+        PlantError::SceneValue {
+            origin: self.origin.to_owned(),
+            field: field.to_owned(),
+            value: format!("{value:?}"),
+            reason,
+        }
+    }
+    fn finite(&self, field: &str, v: &[f64]) -> Result<(), PlantError> {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(self.fail(field, v, "must be finite (no NaN or infinity)"))
+        }
+    }
+    fn positive(&self, field: &str, v: &[f64]) -> Result<(), PlantError> {
+        self.finite(field, v)?;
+        if v.iter().all(|&x| x > 0.0) {
+            Ok(())
+        } else {
+            Err(self.fail(field, v, "must be > 0"))
+        }
+    }
+    fn non_negative(&self, field: &str, v: &[f64]) -> Result<(), PlantError> {
+        self.finite(field, v)?;
+        if v.iter().all(|&x| x >= 0.0) {
+            Ok(())
+        } else {
+            Err(self.fail(field, v, "must be >= 0"))
+        }
+    }
+}
+
+impl Scene {
+    /// Parses and validates a scene; `origin` names the source in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Scene, PlantError> {
+        let scene: Scene = toml::from_str(text).map_err(|e| PlantError::SceneParse {
+            origin: origin.to_owned(),
+            message: e.to_string(),
+        })?;
+        scene.validate(origin)?;
+        Ok(scene)
+    }
+
+    /// Reads, parses and validates a scene file.
+    pub fn load(path: &Path) -> Result<Scene, PlantError> {
+        let text = std::fs::read_to_string(path).map_err(|source| PlantError::SceneRead {
+            path: path.to_owned(),
+            source,
+        })?;
+        Scene::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Range checks; the error names the first bad field.
+    pub fn validate(&self, origin: &str) -> Result<(), PlantError> {
+        let c = Checker { origin };
+        let s = &self.sim;
+        if s.rate_hz == 0 {
+            return Err(c.fail("sim.rate_hz", s.rate_hz, "must be > 0"));
+        }
+        if s.tick_hz == 0 {
+            return Err(c.fail("sim.tick_hz", s.tick_hz, "must be > 0"));
+        }
+        if !s.rate_hz.is_multiple_of(s.tick_hz) {
+            return Err(c.fail(
+                "sim.rate_hz",
+                s.rate_hz,
+                "must be a multiple of sim.tick_hz",
+            ));
+        }
+        c.finite("sim.gravity", &s.gravity)?;
+
+        let a = &self.arm;
+        c.finite("arm.base_position", &a.base_position)?;
+        c.finite("arm.base_rpy", &a.base_rpy)?;
+        c.finite("arm.q0", &a.q0)?;
+        c.non_negative("arm.servo.kp", &a.servo.kp)?;
+        c.non_negative("arm.servo.ki", &a.servo.ki)?;
+        c.positive("arm.servo.torque_limit", &a.servo.torque_limit)?;
+        if a.servo.rate_hz == 0 || !s.rate_hz.is_multiple_of(a.servo.rate_hz) {
+            return Err(c.fail(
+                "arm.servo.rate_hz",
+                a.servo.rate_hz,
+                "must be > 0 and divide sim.rate_hz",
+            ));
+        }
+        check_friction(&c, "arm.friction", &a.friction, 6)?;
+        check_stops(&c, "arm.stops", &a.stops)?;
+
+        let h = &self.hand;
+        for (i, q) in h.q0.iter().enumerate() {
+            c.finite(&format!("hand.q0[{i}]"), q)?;
+        }
+        check_friction(&c, "hand.friction", &h.friction, 4)?;
+        check_stops(&c, "hand.stops", &h.stops)?;
+
+        let o = &self.object;
+        c.positive("object.size", &o.size)?;
+        match (o.mass, o.density) {
+            (Some(m), None) => c.positive("object.mass", &[m])?,
+            (None, Some(d)) => c.positive("object.density", &[d])?,
+            (Some(m), Some(_)) => {
+                return Err(c.fail("object.mass", m, "give either mass or density, not both"));
+            }
+            (None, None) => {
+                return Err(c.fail("object.mass", "missing", "give either mass or density"));
+            }
+        }
+        if let Some(i) = o.inertia {
+            c.positive("object.inertia", &i)?;
+            if i[0] + i[1] < i[2] || i[1] + i[2] < i[0] || i[0] + i[2] < i[1] {
+                return Err(c.fail(
+                    "object.inertia",
+                    i,
+                    "violates the triangle inequality of a rigid body",
+                ));
+            }
+        }
+        c.non_negative("object.mu", &[o.mu])?;
+        c.finite("object.position", &o.position)?;
+        c.finite("object.rpy", &o.rpy)?;
+
+        c.finite("table.height", &[self.table.height])?;
+        let sp = &self.support;
+        c.finite("support.position", &sp.position)?;
+        c.finite("support.yaw", &[sp.yaw])?;
+        c.positive("support.size", &sp.size)?;
+
+        let k = &self.contact;
+        c.positive("contact.ground_stiffness", &[k.ground_stiffness])?;
+        c.non_negative("contact.ground_damping", &[k.ground_damping])?;
+        c.positive("contact.slip_velocity", &[k.slip_velocity])?;
+        c.positive("contact.fingertip_stiffness", &[k.fingertip_stiffness])?;
+        c.non_negative("contact.fingertip_damping", &[k.fingertip_damping])?;
+        c.non_negative("contact.capture_distance", &[k.capture_distance])?;
+
+        let n = &self.sensors;
+        c.non_negative("sensors.joint_angle_quantum", &[n.joint_angle_quantum])?;
+        c.non_negative("sensors.joint_angle_noise", &[n.joint_angle_noise])?;
+        c.non_negative("sensors.motor_angle_quantum", &[n.motor_angle_quantum])?;
+        c.non_negative("sensors.motor_velocity_noise", &[n.motor_velocity_noise])?;
+        Ok(())
+    }
+
+    /// Object mass, kg (from `mass` or `density` times volume).
+    pub fn object_mass(&self) -> f64 {
+        let o = &self.object;
+        o.mass
+            .unwrap_or_else(|| o.density.unwrap_or(0.0) * o.size[0] * o.size[1] * o.size[2])
+    }
+
+    /// Object principal inertia about the center of mass, body axes, kg m^2.
+    pub fn object_inertia(&self) -> [f64; 3] {
+        let o = &self.object;
+        o.inertia.unwrap_or_else(|| {
+            let m = self.object_mass();
+            let [a, b, c] = o.size;
+            [
+                m * (b * b + c * c) / 12.0,
+                m * (a * a + c * c) / 12.0,
+                m * (a * a + b * b) / 12.0,
+            ]
+        })
+    }
+
+    /// Integration step, s.
+    pub fn dt(&self) -> f64 {
+        1.0 / f64::from(self.sim.rate_hz)
+    }
+
+    /// Integration steps per sensor tick.
+    pub fn steps_per_tick(&self) -> u32 {
+        self.sim.rate_hz / self.sim.tick_hz
+    }
+}
+
+fn check_friction(
+    c: &Checker<'_>,
+    field: &str,
+    f: &FrictionConfig,
+    n: usize,
+) -> Result<(), PlantError> {
+    for (name, v) in [("viscous", &f.viscous), ("coulomb", &f.coulomb)] {
+        if !v.is_empty() && v.len() != n {
+            return Err(c.fail(
+                &format!("{field}.{name}"),
+                v,
+                "needs one value per joint (or none)",
+            ));
+        }
+    }
+    c.non_negative(&format!("{field}.viscous"), &f.viscous)?;
+    c.non_negative(&format!("{field}.coulomb"), &f.coulomb)?;
+    c.positive(&format!("{field}.coulomb_velocity"), &[f.coulomb_velocity])
+}
+
+fn check_stops(c: &Checker<'_>, field: &str, s: &StopConfig) -> Result<(), PlantError> {
+    c.non_negative(&format!("{field}.stiffness"), &[s.stiffness])?;
+    c.non_negative(&format!("{field}.damping"), &[s.damping])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scenes_dir() -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes")
+    }
+
+    fn thesis_text() -> String {
+        std::fs::read_to_string(scenes_dir().join("thesis.toml")).expect("scenes/thesis.toml")
+    }
+
+    #[test]
+    fn every_scene_file_parses() {
+        let mut n = 0;
+        for entry in std::fs::read_dir(scenes_dir()).expect("scenes/ exists") {
+            let path = entry.expect("dir entry").path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                Scene::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                n += 1;
+            }
+        }
+        assert!(n >= 1, "no scene files found");
+    }
+
+    fn replace_err(from: &str, to: &str) -> PlantError {
+        let text = thesis_text();
+        assert!(text.contains(from), "thesis.toml lacks `{from}`");
+        Scene::from_toml_str(&text.replacen(from, to, 1), "t").expect_err("must be refused")
+    }
+
+    fn field_of(e: &PlantError) -> &str {
+        match e {
+            PlantError::SceneValue { field, .. } => field,
+            other => panic!("expected a value error, got {other}"),
+        }
+    }
+
+    #[test]
+    fn bad_values_name_their_field() {
+        let e = replace_err("mass = 0.3", "mass = -0.3");
+        assert_eq!(field_of(&e), "object.mass");
+        let e = replace_err("size = [0.06, 0.06, 0.06]", "size = [0.06, 0.0, 0.06]");
+        assert_eq!(field_of(&e), "object.size");
+        let e = replace_err("tick_hz = 1000", "tick_hz = 3000");
+        assert_eq!(field_of(&e), "sim.rate_hz");
+        let e = replace_err("mu = 0.6", "mu = nan");
+        assert_eq!(field_of(&e), "object.mu");
+        assert!(e.to_string().contains("object.mu"), "{e}");
+        let e = replace_err("mass = 0.3", "density = 1000.0\nmass = 0.3");
+        assert_eq!(field_of(&e), "object.mass");
+    }
+
+    #[test]
+    fn unknown_fields_are_refused() {
+        let text = thesis_text().replacen("mu = 0.6", "mu = 0.6\nmuu = 0.2", 1);
+        match Scene::from_toml_str(&text, "t") {
+            Err(PlantError::SceneParse { message, .. }) => {
+                assert!(message.contains("muu"), "{message}")
+            }
+            other => panic!("expected a parse error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn density_gives_mass_and_box_inertia() {
+        let text = thesis_text().replacen("mass = 0.3", "density = 1000.0", 1);
+        let s = Scene::from_toml_str(&text, "t").expect("valid");
+        let m = s.object_mass();
+        let [a, b, c] = s.object.size;
+        assert!((m - 1000.0 * a * b * c).abs() < 1e-12);
+        if s.object.inertia.is_none() {
+            let i = s.object_inertia();
+            assert!((i[2] - m * (a * a + b * b) / 12.0).abs() < 1e-15);
+        }
+    }
+}
