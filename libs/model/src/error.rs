@@ -163,4 +163,21 @@ pub enum ModelError {
         /// what is wrong
         reason: String,
     },
+    /// The command line was malformed (the `handarm-model` CLI).
+    #[error("usage: {message}")]
+    Usage {
+        /// what is wrong, with the usage text
+        message: String,
+    },
+}
+
+impl ModelError {
+    /// Exit code of the `handarm-model` CLI for this error: 2 for usage, 1 for an invalid
+    /// description.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            ModelError::Usage { .. } => 2,
+            _ => 1,
+        }
+    }
 }

@@ -2,19 +2,9 @@
 
 use nalgebra::{SVector, Vector3, Vector6};
 use proptest::prelude::*;
-use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 
+use super::runner;
 use crate::{Chain, puma260};
-
-/// A seeded runner that writes nothing into the tree.
-pub(crate) fn runner(cases: u32) -> TestRunner {
-    let cfg = Config {
-        cases,
-        failure_persistence: None,
-        ..Config::default()
-    };
-    TestRunner::new_with_rng(cfg, TestRng::from_seed(RngAlgorithm::ChaCha, &[7; 32]))
-}
 
 #[test]
 fn puma_zero_check_value() {

@@ -1,0 +1,526 @@
+//! Loading and validating the robot description: a URDF (arm, hand, inertias, limits) and a
+//! TOML beside it (chain end links, tendon matrices of (4.61)-(4.62), stiffness, pretension,
+//! motor model). Swapping the robot means swapping these files.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Isometry3, Matrix3, SMatrix, Translation3, UnitQuaternion, Vector3};
+use serde::Deserialize;
+
+use crate::chain::{Chain, JointLimit};
+use crate::error::ModelError;
+use crate::tendons::{FINGER_JOINTS, FingerTendons, MOTORS, MotorModel, TENDONS};
+use crate::tree::{Body, RigidInertia, Tree};
+
+/// Finger names in order (i = 0 thumb, 1 index, 2 middle, 3 ring): the thesis's fingers 1-4.
+pub const FINGER_NAMES: [&str; 4] = ["thumb", "index", "middle", "ring"];
+
+/// The PUMA 260 + DIST-Hand.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HandArm {
+    /// arm base (frame 0) -> flange
+    pub arm: Chain<6>,
+    /// flange -> palm frame p: the tool offset of (4.55)
+    pub tool: Isometry3<f64>,
+    /// palm frame -> fingertip contact-point frame of finger i (0 thumb, 1 index, 2 middle,
+    /// 3 ring)
+    pub fingers: [Chain<4>; 4],
+    /// fingertip sphere radius, m (the contact-point frame is at the sphere centre)
+    pub fingertip_radius: f64,
+    /// tendon routing of each finger
+    pub tendons: [FingerTendons; 4],
+    /// the finger motors (all 20 alike)
+    pub motor: MotorModel,
+    /// the whole 22-DOF tree: arm joints 0..6, then finger i at 6+4i..6+4i+4
+    pub dynamics: Tree,
+    /// finger names from the TOML, in finger order
+    pub finger_names: [String; 4],
+}
+
+/// The shipped URDF.
+pub fn shipped_urdf() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots/handarm.urdf")
+}
+
+/// The shipped tendon/motor TOML.
+pub fn shipped_toml() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots/handarm.toml")
+}
+
+impl HandArm {
+    /// Loads and validates a URDF and its tendon/motor TOML.
+    pub fn load(urdf: &Path, tendons_toml: &Path) -> Result<HandArm, ModelError> {
+        let urdf_text = std::fs::read_to_string(urdf).map_err(|source| ModelError::Io {
+            file: urdf.to_owned(),
+            source,
+        })?;
+        let toml_text = std::fs::read_to_string(tendons_toml).map_err(|source| ModelError::Io {
+            file: tendons_toml.to_owned(),
+            source,
+        })?;
+        let robot =
+            urdf_rs::read_from_string(&urdf_text).map_err(|source| ModelError::UrdfParse {
+                file: urdf.to_owned(),
+                source,
+            })?;
+        let desc: TomlFile =
+            toml::from_str(&toml_text).map_err(|source| ModelError::TomlParse {
+                file: tendons_toml.to_owned(),
+                source,
+            })?;
+        build(
+            &robot,
+            &urdf.display().to_string(),
+            &desc,
+            &tendons_toml.display().to_string(),
+        )
+    }
+
+    /// Loads the files shipped in `robots/`.
+    pub fn load_shipped() -> Result<HandArm, ModelError> {
+        Self::load(&shipped_urdf(), &shipped_toml())
+    }
+
+    /// The arm chain extended by the tool offset: base -> palm frame p (4.55).
+    pub fn palm_chain(&self) -> Chain<6> {
+        self.arm.with_tip(&self.tool)
+    }
+
+    /// Index of the finger called `name` (TOML names), if any.
+    pub fn finger_index(&self, name: &str) -> Option<usize> {
+        self.finger_names.iter().position(|n| n == name)
+    }
+}
+
+/// The TOML schema.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TomlFile {
+    chains: ChainsToml,
+    motor: MotorModel,
+    finger: Vec<FingerToml>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ChainsToml {
+    arm_base: String,
+    flange: String,
+    palm: String,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FingerToml {
+    name: String,
+    tip: String,
+    a: Vec<Vec<f64>>,
+    b: Vec<Vec<f64>>,
+    stiffness: Vec<f64>,
+    pretension: Vec<f64>,
+}
+
+/// The URDF as a graph: for each link its parent joint.
+struct Graph<'a> {
+    robot: &'a urdf_rs::Robot,
+    file: &'a str,
+    links: HashMap<&'a str, usize>,
+    parent_joint: HashMap<&'a str, usize>,
+}
+
+fn pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
+    let [x, y, z] = p.xyz.0;
+    let [r, pi, ya] = p.rpy.0;
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_euler_angles(r, pi, ya),
+    )
+}
+
+impl<'a> Graph<'a> {
+    fn new(robot: &'a urdf_rs::Robot, file: &'a str) -> Result<Self, ModelError> {
+        let mut links = HashMap::new();
+        for (i, l) in robot.links.iter().enumerate() {
+            if links.insert(l.name.as_str(), i).is_some() {
+                return Err(ModelError::BadValue {
+                    file: file.to_owned(),
+                    element: format!("link `{}`", l.name),
+                    reason: "defined twice".into(),
+                });
+            }
+            validate_inertial(file, l)?;
+        }
+        let mut parent_joint = HashMap::new();
+        for (i, j) in robot.joints.iter().enumerate() {
+            for (role, link) in [("parent", &j.parent.link), ("child", &j.child.link)] {
+                if !links.contains_key(link.as_str()) {
+                    return Err(ModelError::MissingLink {
+                        file: file.to_owned(),
+                        element: format!("joint `{}` {role}", j.name),
+                        link: link.clone(),
+                    });
+                }
+            }
+            match j.joint_type {
+                urdf_rs::JointType::Revolute => {
+                    let lim = limit_of(j);
+                    lim.validate(file, &j.name)?;
+                    if Vector3::from(j.axis.xyz.0).norm() < 1e-12 {
+                        return Err(ModelError::BadValue {
+                            file: file.to_owned(),
+                            element: format!("joint `{}` axis", j.name),
+                            reason: "zero axis".into(),
+                        });
+                    }
+                }
+                urdf_rs::JointType::Fixed => {}
+                ref other => {
+                    return Err(ModelError::UnsupportedJoint {
+                        file: file.to_owned(),
+                        joint: j.name.clone(),
+                        kind: format!("{other:?}").to_lowercase(),
+                    });
+                }
+            }
+            if parent_joint.insert(j.child.link.as_str(), i).is_some() {
+                return Err(ModelError::BadValue {
+                    file: file.to_owned(),
+                    element: format!("link `{}`", j.child.link),
+                    reason: "child of two joints (not a tree)".into(),
+                });
+            }
+        }
+        Ok(Self {
+            robot,
+            file,
+            links,
+            parent_joint,
+        })
+    }
+
+    fn require_link(&self, element: &str, link: &str) -> Result<(), ModelError> {
+        if self.links.contains_key(link) {
+            Ok(())
+        } else {
+            Err(ModelError::MissingLink {
+                file: self.file.to_owned(),
+                element: element.to_owned(),
+                link: link.to_owned(),
+            })
+        }
+    }
+
+    /// Joint indices from link `from` down to link `to`, base first.
+    fn path(&self, chain: &str, from: &str, to: &str) -> Result<Vec<usize>, ModelError> {
+        let mut joints = Vec::new();
+        let mut link = to;
+        while link != from {
+            let Some(&j) = self.parent_joint.get(link) else {
+                return Err(ModelError::MissingChain {
+                    file: self.file.to_owned(),
+                    chain: chain.to_owned(),
+                    from: from.to_owned(),
+                    to: to.to_owned(),
+                });
+            };
+            joints.push(j);
+            link = self.robot.joints[j].parent.link.as_str();
+            if joints.len() > self.robot.joints.len() {
+                return Err(ModelError::BadValue {
+                    file: self.file.to_owned(),
+                    element: format!("link `{to}`"),
+                    reason: "joint loop".into(),
+                });
+            }
+        }
+        joints.reverse();
+        Ok(joints)
+    }
+
+    /// The chain from `from` to `to`, which must hold exactly N revolute joints.
+    fn chain<const N: usize>(
+        &self,
+        name: &str,
+        from: &str,
+        to: &str,
+    ) -> Result<Chain<N>, ModelError> {
+        let path = self.path(name, from, to)?;
+        let revolute: Vec<usize> = path
+            .iter()
+            .copied()
+            .filter(|&j| self.robot.joints[j].joint_type == urdf_rs::JointType::Revolute)
+            .collect();
+        if revolute.len() != N {
+            return Err(ModelError::WrongJointCount {
+                file: self.file.to_owned(),
+                chain: name.to_owned(),
+                expected: N,
+                found: revolute.len(),
+            });
+        }
+        let mut origins = [Isometry3::identity(); N];
+        let mut axes = [Vector3::z(); N];
+        let mut limits = [JointLimit {
+            lower: 0.0,
+            upper: 0.0,
+            velocity: 0.0,
+            effort: 0.0,
+        }; N];
+        let mut acc = Isometry3::identity();
+        let mut k = 0;
+        for &j in &path {
+            let joint = &self.robot.joints[j];
+            acc *= pose(&joint.origin);
+            if joint.joint_type == urdf_rs::JointType::Revolute {
+                origins[k] = acc;
+                axes[k] = Vector3::from(joint.axis.xyz.0);
+                limits[k] = limit_of(joint);
+                acc = Isometry3::identity();
+                k += 1;
+            }
+        }
+        Ok(Chain::new(origins, axes, acc, limits))
+    }
+
+    /// The nearest revolute joint above `link` (None for the base) and the pose of `link` in
+    /// that joint's child-link frame.
+    fn owner(&self, link: &str) -> (Option<usize>, Isometry3<f64>) {
+        let mut acc = Isometry3::identity();
+        let mut l = link;
+        while let Some(&j) = self.parent_joint.get(l) {
+            let joint = &self.robot.joints[j];
+            if joint.joint_type == urdf_rs::JointType::Revolute {
+                return (Some(j), acc);
+            }
+            acc = pose(&joint.origin) * acc;
+            l = joint.parent.link.as_str();
+        }
+        (None, acc)
+    }
+}
+
+fn limit_of(j: &urdf_rs::Joint) -> JointLimit {
+    JointLimit {
+        lower: j.limit.lower,
+        upper: j.limit.upper,
+        velocity: j.limit.velocity,
+        effort: j.limit.effort,
+    }
+}
+
+fn inertia_of(l: &urdf_rs::Link) -> RigidInertia {
+    let i = &l.inertial.inertia;
+    let local = Matrix3::new(
+        i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+    );
+    let o = pose(&l.inertial.origin);
+    let r = o.rotation.to_rotation_matrix();
+    RigidInertia {
+        mass: l.inertial.mass.value,
+        com: o.translation.vector,
+        inertia: r.matrix() * local * r.matrix().transpose(),
+    }
+}
+
+fn validate_inertial(file: &str, l: &urdf_rs::Link) -> Result<(), ModelError> {
+    let bad = |reason: String| ModelError::BadInertia {
+        file: file.to_owned(),
+        link: l.name.clone(),
+        reason,
+    };
+    let m = l.inertial.mass.value;
+    if !(m.is_finite() && m >= 0.0) {
+        return Err(bad(format!("mass {m} is not >= 0")));
+    }
+    let ri = inertia_of(l);
+    if ri.inertia.iter().any(|x| !x.is_finite()) {
+        return Err(bad("non-finite inertia".into()));
+    }
+    let ev = ri.inertia.symmetric_eigenvalues();
+    let scale = ev.abs().max().max(1e-30);
+    if ev.min() < -1e-9 * scale {
+        return Err(bad(format!(
+            "inertia not positive semidefinite (eigenvalue {:.3e})",
+            ev.min()
+        )));
+    }
+    let (a, b, c) = (ev[0], ev[1], ev[2]);
+    if a + b < c - 1e-9 * scale || a + c < b - 1e-9 * scale || b + c < a - 1e-9 * scale {
+        return Err(bad("principal moments break the triangle inequality".into()));
+    }
+    Ok(())
+}
+
+fn matrix<const R: usize, const C: usize>(
+    file: &str,
+    finger: &str,
+    name: &str,
+    rows: &[Vec<f64>],
+) -> Result<SMatrix<f64, R, C>, ModelError> {
+    let shape_err = |cols: usize| ModelError::TendonShape {
+        file: file.to_owned(),
+        finger: finger.to_owned(),
+        matrix: name.to_owned(),
+        rows: rows.len(),
+        cols,
+        exp_rows: R,
+        exp_cols: C,
+    };
+    if rows.len() != R {
+        return Err(shape_err(rows.first().map_or(0, Vec::len)));
+    }
+    if let Some(r) = rows.iter().find(|r| r.len() != C) {
+        return Err(shape_err(r.len()));
+    }
+    Ok(SMatrix::<f64, R, C>::from_fn(|r, c| rows[r][c]))
+}
+
+fn array6(file: &str, finger: &str, name: &str, v: &[f64]) -> Result<[f64; 6], ModelError> {
+    v.try_into().map_err(|_| ModelError::TendonShape {
+        file: file.to_owned(),
+        finger: finger.to_owned(),
+        matrix: name.to_owned(),
+        rows: v.len(),
+        cols: 1,
+        exp_rows: TENDONS,
+        exp_cols: 1,
+    })
+}
+
+fn build(
+    robot: &urdf_rs::Robot,
+    ufile: &str,
+    desc: &TomlFile,
+    tfile: &str,
+) -> Result<HandArm, ModelError> {
+    let g = Graph::new(robot, ufile)?;
+    let ch = &desc.chains;
+    g.require_link("chains.arm_base (in the TOML)", &ch.arm_base)?;
+    g.require_link("chains.flange (in the TOML)", &ch.flange)?;
+    g.require_link("chains.palm (in the TOML)", &ch.palm)?;
+    let arm: Chain<6> = g.chain("arm", &ch.arm_base, &ch.flange)?;
+    let tool_chain: Chain<0> = g.chain("tool", &ch.flange, &ch.palm)?;
+    let tool = *tool_chain.tip();
+
+    if desc.finger.len() != 4 {
+        return Err(ModelError::BadValue {
+            file: tfile.to_owned(),
+            element: "finger".into(),
+            reason: format!("{} [[finger]] tables, expected 4", desc.finger.len()),
+        });
+    }
+    desc.motor.validate(tfile)?;
+    let mut fingers = Vec::with_capacity(4);
+    let mut tendons = Vec::with_capacity(4);
+    let mut radii = Vec::with_capacity(4);
+    for f in &desc.finger {
+        g.require_link(&format!("finger `{}` tip (in the TOML)", f.name), &f.tip)?;
+        let c: Chain<4> = g.chain(&format!("finger `{}`", f.name), &ch.palm, &f.tip)?;
+        fingers.push(c);
+        let a = matrix::<TENDONS, FINGER_JOINTS>(tfile, &f.name, "a", &f.a)?;
+        let b = matrix::<TENDONS, MOTORS>(tfile, &f.name, "b", &f.b)?;
+        let k = array6(tfile, &f.name, "stiffness", &f.stiffness)?;
+        let p = array6(tfile, &f.name, "pretension", &f.pretension)?;
+        tendons.push(FingerTendons::new(tfile, &f.name, a, b, k, p)?);
+        let link = &robot.links[g.links[f.tip.as_str()]];
+        let r = link.collision.iter().find_map(|c| match c.geometry {
+            urdf_rs::Geometry::Sphere { radius } => Some(radius),
+            _ => None,
+        });
+        let Some(r) = r.filter(|r| r.is_finite() && *r > 0.0) else {
+            return Err(ModelError::BadValue {
+                file: ufile.to_owned(),
+                element: format!("link `{}` collision", f.tip),
+                reason: "no fingertip sphere with a positive radius".into(),
+            });
+        };
+        radii.push(r);
+    }
+    if radii.iter().any(|r| (r - radii[0]).abs() > 1e-12) {
+        return Err(ModelError::BadValue {
+            file: ufile.to_owned(),
+            element: "fingertip spheres".into(),
+            reason: format!("radii differ: {radii:?}"),
+        });
+    }
+    let dynamics = tree(&g, desc)?;
+    let fingers: [Chain<4>; 4] = fingers.try_into().expect("four fingers checked above");
+    let tendons: [FingerTendons; 4] = tendons.try_into().expect("four fingers checked above");
+    let finger_names = std::array::from_fn(|i| desc.finger[i].name.clone());
+    Ok(HandArm {
+        arm,
+        tool,
+        fingers,
+        fingertip_radius: radii[0],
+        tendons,
+        motor: desc.motor,
+        dynamics,
+        finger_names,
+    })
+}
+
+/// The dynamics tree: bodies in the order arm (6), then finger i (4 each); fixed links are
+/// welded to the nearest moving body above them.
+fn tree(g: &Graph<'_>, desc: &TomlFile) -> Result<Tree, ModelError> {
+    let ch = &desc.chains;
+    let mut order: Vec<usize> = g.path("arm", &ch.arm_base, &ch.flange)?;
+    let mut finger_paths = Vec::new();
+    for f in &desc.finger {
+        let p = g.path(&format!("finger `{}`", f.name), &ch.palm, &f.tip)?;
+        finger_paths.push(p);
+    }
+    let revolute = |j: &usize| g.robot.joints[*j].joint_type == urdf_rs::JointType::Revolute;
+    order.retain(revolute);
+    for p in &finger_paths {
+        order.extend(p.iter().copied().filter(revolute));
+    }
+    let mut body_of: HashMap<usize, usize> = HashMap::new();
+    for (b, &j) in order.iter().enumerate() {
+        body_of.insert(j, b);
+    }
+    for (j, joint) in g.robot.joints.iter().enumerate() {
+        if joint.joint_type == urdf_rs::JointType::Revolute && !body_of.contains_key(&j) {
+            return Err(ModelError::BadValue {
+                file: g.file.to_owned(),
+                element: format!("joint `{}`", joint.name),
+                reason: "revolute joint on neither the arm nor a finger chain".into(),
+            });
+        }
+    }
+    // parent body and origin in the parent body's frame (the arm base frame for the first)
+    let base_in_root = g.owner(&ch.arm_base).1;
+    let mut bodies = Vec::with_capacity(order.len());
+    for &j in &order {
+        let joint = &g.robot.joints[j];
+        let (parent_joint, above) = g.owner(&joint.parent.link);
+        let above = match parent_joint {
+            Some(_) => above,
+            None => base_in_root.inverse() * above,
+        };
+        bodies.push(Body {
+            joint: joint.name.clone(),
+            parent: parent_joint.map(|pj| body_of[&pj]),
+            origin: above * pose(&joint.origin),
+            axis: nalgebra::Unit::new_normalize(Vector3::from(joint.axis.xyz.0)),
+            inertia: RigidInertia::zero(),
+            limit: limit_of(joint),
+        });
+    }
+    for l in &g.robot.links {
+        if let (Some(j), at) = g.owner(&l.name) {
+            let b = &mut bodies[body_of[&j]];
+            b.inertia = b.inertia.combined(&inertia_of(l).transformed(&at));
+        }
+    }
+    for b in &bodies {
+        if b.inertia.mass <= 0.0 {
+            return Err(ModelError::BadInertia {
+                file: g.file.to_owned(),
+                link: format!("(moved by joint `{}`)", b.joint),
+                reason: "no mass on this body: the mass matrix would be singular".into(),
+            });
+        }
+    }
+    Ok(Tree::new(bodies))
+}

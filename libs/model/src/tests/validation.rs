@@ -1,0 +1,1 @@
+//! Validation errors, each produced by a broken copy of a shipped file (filled in below).
