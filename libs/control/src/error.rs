@@ -49,4 +49,11 @@ pub enum ControlError {
         /// which matrix
         what: &'static str,
     },
+    /// A matrix the law must invert is not positive definite (rank-deficient Jacobian,
+    /// non-physical inertia, or non-finite input).
+    #[error("{what} is singular or not positive definite")]
+    Singular {
+        /// which matrix
+        what: &'static str,
+    },
 }
