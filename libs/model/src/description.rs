@@ -416,7 +416,7 @@ fn build(
     let mut radii = Vec::with_capacity(4);
     for f in &desc.finger {
         g.require_link(&format!("finger `{}` tip (in the TOML)", f.name), &f.tip)?;
-        let c: Chain<4> = g.chain(&format!("finger `{}`", f.name), &ch.palm, &f.tip)?;
+        let c: Chain<4> = g.chain(&format!("finger {}", f.name), &ch.palm, &f.tip)?;
         fingers.push(c);
         let a = matrix::<TENDONS, FINGER_JOINTS>(tfile, &f.name, "a", &f.a)?;
         let b = matrix::<TENDONS, MOTORS>(tfile, &f.name, "b", &f.b)?;
@@ -467,7 +467,7 @@ fn tree(g: &Graph<'_>, desc: &TomlFile) -> Result<Tree, ModelError> {
     let mut order: Vec<usize> = g.path("arm", &ch.arm_base, &ch.flange)?;
     let mut finger_paths = Vec::new();
     for f in &desc.finger {
-        let p = g.path(&format!("finger `{}`", f.name), &ch.palm, &f.tip)?;
+        let p = g.path(&format!("finger {}", f.name), &ch.palm, &f.tip)?;
         finger_paths.push(p);
     }
     let revolute = |j: &usize| g.robot.joints[*j].joint_type == urdf_rs::JointType::Revolute;

@@ -121,3 +121,43 @@ fn jacobian_maps_joint_rates_to_twist() {
     assert!((tw.fixed_rows::<3>(0) - expected_v).norm() < 1e-12);
     assert!((tw.fixed_rows::<3>(3) - Vector3::z()).norm() < 1e-12);
 }
+
+#[test]
+fn finger_and_palm_jacobians_match_finite_differences() {
+    let m = crate::HandArm::load_shipped().unwrap();
+    let palm = m.palm_chain();
+    runner(128)
+        .run(
+            &(
+                prop::array::uniform4(-1.0f64..1.0),
+                prop::array::uniform4(-2.0f64..2.0),
+                prop::array::uniform6(-3.0f64..3.0),
+            ),
+            |(q, qd, qa)| {
+                let (q, qd) = (SVector::<f64, 4>::from(q), SVector::<f64, 4>::from(qd));
+                for f in &m.fingers {
+                    prop_assert!((f.jacobian(&q) - fd_jacobian(f, &q)).abs().max() < 1e-6);
+                    let h = 1e-6;
+                    let fd = (f.jacobian(&(q + qd * h)) - f.jacobian(&(q - qd * h))) / (2.0 * h);
+                    prop_assert!((f.jacobian_dot(&q, &qd) - fd).abs().max() < 1e-6);
+                }
+                let qa = SVector::<f64, 6>::from(qa);
+                prop_assert!((palm.jacobian(&qa) - fd_jacobian(&palm, &qa)).abs().max() < 1e-6);
+                Ok(())
+            },
+        )
+        .unwrap();
+}
+
+#[test]
+fn jacobian_dot_is_zero_at_rest_and_changes_with_speed() {
+    let arm = puma260();
+    let q = SVector::<f64, 6>::from([0.2, 0.5, -0.4, 0.3, 0.9, 0.1]);
+    assert_eq!(arm.jacobian_dot(&q, &SVector::zeros()).abs().max(), 0.0);
+    let qd = SVector::<f64, 6>::from([0.5, -0.2, 0.3, 1.0, -0.7, 0.4]);
+    // quadratic in speed: J-dot is linear in qd
+    let j1 = arm.jacobian_dot(&q, &qd);
+    let j2 = arm.jacobian_dot(&q, &(qd * 2.0));
+    assert!(j1.abs().max() > 1e-3);
+    assert!((j2 - j1 * 2.0).abs().max() < 1e-12);
+}

@@ -2,6 +2,7 @@
 
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
 
+mod cli;
 mod description;
 mod dynamics;
 mod kinematics;

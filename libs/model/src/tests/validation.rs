@@ -1,1 +1,247 @@
-//! Validation errors, each produced by a broken copy of a shipped file (filled in below).
+//! Validation errors: each is produced by a broken copy of a shipped file, written to a
+//! unique temporary folder (removed afterwards).
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use crate::{HandArm, ModelError, shipped_toml, shipped_urdf};
+
+static COUNTER: AtomicUsize = AtomicUsize::new(0);
+
+/// A temporary copy of the shipped pair, removed on drop.
+struct Copy {
+    dir: PathBuf,
+    urdf: PathBuf,
+    toml: PathBuf,
+}
+
+impl Drop for Copy {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// Copies the shipped files, replacing the first occurrence of `from` by `to` in the URDF
+/// (`in_urdf`) or the TOML; panics if `from` is not there (the test would be vacuous).
+fn broken(in_urdf: bool, from: &str, to: &str) -> Copy {
+    let dir = std::env::temp_dir().join(format!(
+        "handarm-model-test-{}-{}",
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::SeqCst)
+    ));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut u = std::fs::read_to_string(shipped_urdf()).unwrap();
+    let mut t = std::fs::read_to_string(shipped_toml()).unwrap();
+    let target = if in_urdf { &mut u } else { &mut t };
+    assert!(target.contains(from), "`{from}` not in the shipped file");
+    *target = target.replacen(from, to, 1);
+    let c = Copy {
+        urdf: dir.join("handarm.urdf"),
+        toml: dir.join("handarm.toml"),
+        dir,
+    };
+    std::fs::write(&c.urdf, u).unwrap();
+    std::fs::write(&c.toml, t).unwrap();
+    c
+}
+
+fn load(c: &Copy) -> ModelError {
+    match HandArm::load(&c.urdf, &c.toml) {
+        Ok(_) => panic!("the broken copy loaded"),
+        Err(e) => e,
+    }
+}
+
+#[test]
+fn unbroken_copy_loads() {
+    // the harness itself: a copy with a no-op change loads
+    let c = broken(true, "<robot name=\"handarm\">", "<robot name=\"handarm\">");
+    HandArm::load(&c.urdf, &c.toml).unwrap();
+}
+
+#[test]
+fn missing_chain() {
+    let c = broken(
+        true,
+        "<parent link=\"ring_link4\"/>",
+        "<parent link=\"base_link\"/>",
+    );
+    let e = load(&c);
+    assert!(
+        matches!(&e, ModelError::MissingChain { chain, from, to, .. }
+            if chain == "finger ring" && from == "palm" && to == "ring_tip"),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains(&c.urdf.display().to_string()), "{e}");
+}
+
+#[test]
+fn missing_link_named_by_the_toml() {
+    let c = broken(false, "tip = \"middle_tip\"", "tip = \"middle_tipp\"");
+    let e = load(&c);
+    assert!(
+        matches!(&e, ModelError::MissingLink { link, .. } if link == "middle_tipp"),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn wrong_joint_count_for_a_finger() {
+    let c = broken(
+        true,
+        "<joint name=\"index_joint3\" type=\"revolute\">",
+        "<joint name=\"index_joint3\" type=\"fixed\">",
+    );
+    let e = load(&c);
+    assert!(
+        matches!(&e, ModelError::WrongJointCount { chain, expected: 4, found: 3, .. }
+            if chain == "finger index"),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn limit_with_min_above_max() {
+    let c = broken(
+        true,
+        "lower=\"-0.35\" upper=\"0.35\"",
+        "lower=\"0.35\" upper=\"-0.35\"",
+    );
+    let e = load(&c);
+    assert!(
+        matches!(&e, ModelError::BadLimit { joint, .. } if joint == "index_joint1"),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("lower 0.35 > upper -0.35"), "{e}");
+}
+
+#[test]
+fn unsupported_joint_type() {
+    let c = broken(
+        true,
+        "<joint name=\"arm_joint4\" type=\"revolute\">",
+        "<joint name=\"arm_joint4\" type=\"prismatic\">",
+    );
+    let e = load(&c);
+    assert!(
+        matches!(&e, ModelError::UnsupportedJoint { joint, .. } if joint == "arm_joint4"),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn negative_mass() {
+    let c = broken(true, "<mass value=\"0.4\"/>", "<mass value=\"-0.4\"/>");
+    let e = load(&c);
+    assert!(
+        matches!(&e, ModelError::BadInertia { link, .. } if link == "palm"),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn tendon_matrix_of_the_wrong_shape() {
+    let c = broken(
+        false,
+        "  [-0.006,   0.0,     0.0,     0.0  ],  # T6: joint 1, the antagonist side\n",
+        "",
+    );
+    let e = load(&c);
+    assert!(
+        matches!(&e, ModelError::TendonShape { finger, matrix, rows: 5, exp_rows: 6, exp_cols: 4, .. }
+            if finger == "thumb" && matrix == "a"),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains(&c.toml.display().to_string()), "{e}");
+}
+
+#[test]
+fn motor_matrix_row_of_the_wrong_length() {
+    let c = broken(
+        false,
+        "  [ 0.008,  0.0,    0.0,    0.0,    0.0  ],",
+        "  [ 0.008,  0.0,    0.0,    0.0  ],",
+    );
+    let e = load(&c);
+    assert!(
+        matches!(&e, ModelError::TendonShape { matrix, cols: 4, exp_cols: 5, .. } if matrix == "b"),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn tendon_matrix_not_of_full_rank() {
+    // no tendon acts on joint 4 any more: column 4 of A is zero
+    let c = broken(
+        false,
+        "  [ 0.0,    -0.006,  -0.005,  -0.004],  # T1: flexor of joints 2-4, anchored on link 4\n  [ 0.0,    -0.006,  -0.005,   0.004],",
+        "  [ 0.0,    -0.006,  -0.005,   0.0],\n  [ 0.0,    -0.006,  -0.005,   0.0],",
+    );
+    let e = load(&c);
+    assert!(
+        matches!(&e, ModelError::TendonRank { finger, matrix, rank: 3, needed: 4, .. }
+            if finger == "thumb" && matrix == "a"),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn no_strictly_positive_pretension_direction() {
+    // T4 flexes joint 2 like the others: nothing can pull joint 2 back, ker(A_sub^T) not > 0
+    let c = broken(
+        false,
+        "  [ 0.0,     0.012,   0.0,     0.0  ],",
+        "  [ 0.0,    -0.012,   0.0,     0.0  ],",
+    );
+    let e = load(&c);
+    assert!(
+        matches!(&e, ModelError::NoPretension { finger, .. } if finger == "thumb"),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn t5_t6_not_antagonistic_on_motor_5() {
+    let c = broken(
+        false,
+        "  [ 0.0,    0.0,    0.0,    0.0,   -0.008],",
+        "  [ 0.0,    0.0,    0.0,    0.0,    0.008],",
+    );
+    let e = load(&c);
+    assert!(
+        matches!(&e, ModelError::TendonStructure { reason, .. } if reason.contains("motor 5")),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn pretension_off_the_kernel() {
+    let c = broken(
+        false,
+        "pretension = [3.0, 3.0, 6.0, 6.0,",
+        "pretension = [3.0, 3.0, 6.0, 5.0,",
+    );
+    let e = load(&c);
+    assert!(
+        matches!(&e, ModelError::BadValue { element, .. } if element.contains("pretension")),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn unknown_toml_field() {
+    let c = broken(
+        false,
+        "gear_ratio = 110.0",
+        "gear_ratio = 110.0\ngear_ration = 3.0",
+    );
+    let e = load(&c);
+    assert!(matches!(&e, ModelError::TomlParse { .. }), "{e:?}");
+}
+
+#[test]
+fn malformed_urdf() {
+    let c = broken(true, "</robot>", "");
+    let e = load(&c);
+    assert!(matches!(&e, ModelError::UrdfParse { .. }), "{e:?}");
+}
