@@ -269,8 +269,8 @@ pub fn scale_into_limits<const N: usize>(
 pub struct FingerLlcConfig {
     /// gamma_H,llc of (4.58), 1/s (default 10.0).
     pub gamma: f64,
-    /// damping of the pseudoinverse (4.49), Fig. 4.8 (default: the arm's, with
-    /// s_max = 0.01 m, k_max = 1e-4 m^2 for the finger's small Jacobian).
+    /// damping of the pseudoinverse (4.49), Fig. 4.8 (default [`Damping::default`]:
+    /// s_max = 0.01 m, k_max = 1e-4 m^2, for a finger Jacobian of a few cm).
     pub damping: Damping,
     /// gain k of the joint-limit secondary task, rad^2/s (default 0.5):
     /// q0_dot = -k grad H, H = 1/2 sum ((q_i - mid_i) / half_i)^2.
@@ -281,11 +281,7 @@ impl Default for FingerLlcConfig {
     fn default() -> Self {
         Self {
             gamma: 10.0,
-            damping: Damping {
-                k_max: 1e-4,
-                k_min: 1e-12,
-                s_max: 0.01,
-            },
+            damping: Damping::default(),
             limit_gain: 0.5,
         }
     }

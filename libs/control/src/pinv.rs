@@ -22,22 +22,25 @@ use crate::ControlError;
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Damping {
-    /// k_M = k(0), the damping at the singularity, in units of s^2 (default 2.5e-3, which
-    /// caps the gain s / (s^2 + k) near s = 0 at about 10 for s_max = 0.05).
+    /// k_M = k(0), the damping at the singularity, in units of s^2 (default 1e-4, which
+    /// with s_max = 0.01 caps the gain s / (s^2 + k) at about 1 / (2 sqrt(k_M)) = 50
+    /// near s = 0 and about 57 overall).
     pub k_max: f64,
-    /// the small floor k(s) for s >= s_max (default 1e-10: Moore-Penrose to 1e-7
+    /// the small floor k(s) for s >= s_max (default 1e-12: Moore-Penrose to 1e-8
     /// relative for s >= s_max).
     pub k_min: f64,
-    /// s_M, the singular value below which damping starts (default 0.05).
+    /// s_M, the singular value below which damping starts (default 0.01; the PUMA 260
+    /// Jacobian, metres and radians, has its smallest singular value ~0.1 |q5| near the
+    /// wrist singularity and ~0.02-0.03 in ordinary postures).
     pub s_max: f64,
 }
 
 impl Default for Damping {
     fn default() -> Self {
         Self {
-            k_max: 2.5e-3,
-            k_min: 1e-10,
-            s_max: 0.05,
+            k_max: 1e-4,
+            k_min: 1e-12,
+            s_max: 0.01,
         }
     }
 }
