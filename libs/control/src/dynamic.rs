@@ -408,15 +408,18 @@ impl ContactForces {
             &mut self.gram,
             rows,
             |g| {
-                // J A^-1 J^T = J_b A_b^-1 J_b^T + J_r A_r^-1 J_r^T
-                g.gemm(1.0, j_r, x_r, 0.0);
+                // J A^-1 J^T = J_b A_b^-1 J_b^T + J_r A_r^-1 J_r^T (plain loops: gemm on
+                // dynamic matrices allocates packing buffers)
                 for i in 0..rows {
                     for j in 0..rows {
                         let mut s = 0.0;
+                        for l in 0..j_r.ncols() {
+                            s += j_r[(i, l)] * x_r[(l, j)];
+                        }
                         for l in 0..6 {
                             s += y_b[(i, l)] * j_b[(j, l)];
                         }
-                        g[(i, j)] += s;
+                        g[(i, j)] = s;
                     }
                 }
             },

@@ -255,7 +255,13 @@ fn two_link_arm_tracks_with_decaying_error() {
 // ---------------------------------------------------------------- references (2.80)
 
 /// (q_dot_r, q_ddot_r, J_r, J_b, q_dot_b) at one instant.
-type Sample = (DVector<f64>, DVector<f64>, DMatrix<f64>, DMatrix<f64>, Vector6<f64>);
+type Sample = (
+    DVector<f64>,
+    DVector<f64>,
+    DMatrix<f64>,
+    DMatrix<f64>,
+    Vector6<f64>,
+);
 
 proptest! {
     #![proptest_config(config(128))]
