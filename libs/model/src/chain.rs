@@ -245,6 +245,18 @@ impl<const N: usize> Chain<N> {
         linear_transfer(&(-r)) * j
     }
 
+    /// Geometric Jacobian of a frame fixed on the last link whose origin has coordinates
+    /// `r_end` in the end frame: `J_f = S J_e` with S of (4.26) (as (4.56) for the tool frame).
+    pub fn jacobian_at_offset(
+        &self,
+        q: &SVector<f64, N>,
+        r_end: &Vector3<f64>,
+    ) -> SMatrix<f64, 6, N> {
+        let (end, j) = self.fk_jacobian(q);
+        let r = end.rotation * r_end;
+        transfer(&(-r)) * j
+    }
+
     /// Time derivative of the geometric Jacobian along (q, qd), analytically (the product
     /// (2.86) of dJ/dq with qd, assembled as (2.85)). Same row layout as [`Chain::jacobian`].
     pub fn jacobian_dot(&self, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> SMatrix<f64, 6, N> {

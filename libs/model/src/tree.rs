@@ -186,6 +186,10 @@ impl Tree {
         tau: &mut DVector<f64>,
     ) {
         let n = self.dof();
+        assert!(
+            q.len() == n && qd.len() == n && qdd.len() == n && tau.len() == n,
+            "rnea: vectors must have dof() rows"
+        );
         self.transforms(q, ws);
         // a fictitious upward base acceleration stands for gravity
         let a0 = Motion {
@@ -237,6 +241,10 @@ impl Tree {
     /// Joint-space mass matrix M(q) by CRBA, kg m^2; `m` must be dof x dof.
     pub fn mass_matrix(&self, q: &DVector<f64>, ws: &mut TreeWorkspace, m: &mut DMatrix<f64>) {
         let n = self.dof();
+        assert!(
+            q.len() == n && m.nrows() == n && m.ncols() == n,
+            "mass_matrix: sizes must match dof()"
+        );
         self.transforms(q, ws);
         ws.ic.copy_from_slice(&self.spatial);
         for i in (0..n).rev() {

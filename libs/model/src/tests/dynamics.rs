@@ -152,3 +152,46 @@ fn total_mass_and_static_load() {
     assert!(tau[0].abs() < 1e-12, "{}", tau[0]);
     assert!(tau.iter().skip(1).any(|x| x.abs() > 1e-3));
 }
+
+#[test]
+fn coriolis_terms_match_the_lagrangian() {
+    // C(q, qd) qd = Mdot qd - d/dq (1/2 qd^T M qd), by finite differences of CRBA; this catches
+    // the gyroscopic terms that do no work and so escape the energy test
+    let m = HandArm::load_shipped().unwrap();
+    let t = &m.dynamics;
+    runner(32)
+        .run(&state(), |(q, qd, _)| {
+            let mut ws = t.workspace();
+            let (q, qd) = (DVector::from(q), DVector::from(qd));
+            let mut mass = |q: &DVector<f64>| {
+                let mut mm = DMatrix::zeros(22, 22);
+                t.mass_matrix(q, &mut ws, &mut mm);
+                mm
+            };
+            let h = 1e-6;
+            let mdot = (mass(&(&q + &qd * h)) - mass(&(&q - &qd * h))) / (2.0 * h);
+            let mut grad = DVector::zeros(22);
+            for i in 0..22 {
+                let mut qp = q.clone();
+                let mut qm = q.clone();
+                qp[i] += h;
+                qm[i] -= h;
+                grad[i] = 0.5 * qd.dot(&((mass(&qp) - mass(&qm)) * &qd)) / (2.0 * h);
+            }
+            let expected = mdot * &qd - grad;
+            let mut c = DVector::zeros(22);
+            let mut ws2 = t.workspace();
+            t.rnea(
+                &q,
+                &qd,
+                &DVector::zeros(22),
+                &Vector3::zeros(),
+                &mut ws2,
+                &mut c,
+            );
+            let err = (&c - &expected).abs().max();
+            prop_assert!(err < 1e-7 * (1.0 + c.abs().max()), "error {err}");
+            Ok(())
+        })
+        .unwrap();
+}

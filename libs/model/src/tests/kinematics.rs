@@ -161,3 +161,43 @@ fn jacobian_dot_is_zero_at_rest_and_changes_with_speed() {
     assert!(j1.abs().max() > 1e-3);
     assert!((j2 - j1 * 2.0).abs().max() < 1e-12);
 }
+
+#[test]
+fn offset_frame_jacobian_and_rebased_chain() {
+    let arm = puma260();
+    let r_end = Vector3::new(0.0, 0.03, 0.1);
+    let ext = arm.with_tip(&nalgebra::Isometry3::translation(r_end.x, r_end.y, r_end.z));
+    let base = nalgebra::Isometry3::new(Vector3::new(0.5, -0.2, 0.1), Vector3::new(0.0, 0.0, 0.7));
+    let moved = arm.with_base(&base);
+    runner(64)
+        .run(&prop::array::uniform6(-3.0f64..3.0), |q| {
+            let q = SVector::<f64, 6>::from(q);
+            prop_assert!(
+                (arm.jacobian_at_offset(&q, &r_end) - ext.jacobian(&q))
+                    .abs()
+                    .max()
+                    < 1e-12
+            );
+            // a new base moves the pose and rotates the Jacobian columns
+            let t = moved.fk(&q);
+            let expected = base * arm.fk(&q);
+            prop_assert!((t.translation.vector - expected.translation.vector).norm() < 1e-12);
+            let j = moved.jacobian(&q);
+            let j0 = arm.jacobian(&q);
+            let r = base.rotation.to_rotation_matrix();
+            prop_assert!(
+                (j.fixed_rows::<3>(0) - r.matrix() * j0.fixed_rows::<3>(0))
+                    .abs()
+                    .max()
+                    < 1e-12
+            );
+            prop_assert!(
+                (j.fixed_rows::<3>(3) - r.matrix() * j0.fixed_rows::<3>(3))
+                    .abs()
+                    .max()
+                    < 1e-12
+            );
+            Ok(())
+        })
+        .unwrap();
+}
