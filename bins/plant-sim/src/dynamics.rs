@@ -16,14 +16,15 @@
 //! It is first order but symplectic for separable systems, so with no damping the energy
 //! error oscillates, bounded, instead of drifting like explicit Euler; it needs one
 //! dynamics evaluation per step (RK4 would need four, and the budget is ~5 us a step).
-//! The dissipative, stiff-but-diagonal parts are *linearly implicit*: joint viscous friction,
-//! the slope of the regularized Coulomb friction and the limit-stop spring-damper enter as
-//! `(M + dt D + dt^2 K) dqd = dt (tau - h - dt K qd)`, which is unconditionally stable in
-//! them and keeps the tree sparsity (they are diagonal). The caller may add further
-//! stiffness/damping blocks (the tendons, see `finger`) to `M` before the solve, as long as
-//! they respect the tree pattern.
+//! The dissipative parts are *linearly implicit*: joint viscous friction, the slope of the
+//! regularized Coulomb friction (steep: `c / v` is large for light phalanges) and the stop
+//! damping enter as `(M + dt D) dqd = dt (tau - h)`, unconditionally stable in them and
+//! diagonal, so the tree sparsity is kept. Conservative forces (tendons, stop springs,
+//! contacts) stay explicit so that the scheme stays symplectic: their stability bound
+//! `w dt < 2` is checked against the shipped numbers in the tests (all below 0.5).
+//! [`JointSpace::add_implicit`] lets a caller treat a further stiffness implicitly.
 
-use nalgebra::{DMatrix, Vector3};
+use nalgebra::{DMatrix, DVector, Vector3};
 
 use crate::PlantError;
 
@@ -35,10 +36,18 @@ pub trait Dynamics {
     /// always has a smaller index than its child
     fn parents(&self) -> Vec<Option<usize>>;
     /// joint-space inertia matrix `M(q)` (full, symmetric), into `m` (dof x dof)
-    fn mass_matrix(&mut self, q: &[f64], m: &mut DMatrix<f64>);
+    fn mass_matrix(&mut self, q: &DVector<f64>, m: &mut DMatrix<f64>);
     /// bias forces `h(q, qd) = C(q, qd) qd + g(q)` (RNEA with qdd = 0), gravity in the
     /// base frame of the tree, into `h` (dof)
-    fn bias(&mut self, q: &[f64], qd: &[f64], gravity: &Vector3<f64>, h: &mut [f64]);
+    fn bias(
+        &mut self,
+        q: &DVector<f64>,
+        qd: &DVector<f64>,
+        gravity: &Vector3<f64>,
+        h: &mut DVector<f64>,
+    );
+    /// gravitational potential energy, J (for energy checks)
+    fn potential_energy(&mut self, q: &DVector<f64>, gravity: &Vector3<f64>) -> f64;
 }
 
 /// Per-joint friction and limit stops.
@@ -71,14 +80,15 @@ impl JointParams {
         }
     }
 
-    /// Friction plus stop torque at (q, qd), and its damping `-d tau/d qd` and stiffness
-    /// `-d tau/d q` (for the linearly implicit step).
-    fn passive(&self, q: f64, qd: f64) -> (f64, f64, f64) {
+    /// Friction plus stop torque at (q, qd), and its damping `-d tau/d qd` (for the
+    /// linearly implicit step). The stop *spring* stays explicit (symplectic, so a bounce
+    /// conserves energy); it is stable while `sqrt(k / M_jj) dt < 2`, far from the case for
+    /// the shipped stops at 10 kHz (below 0.3).
+    fn passive(&self, q: f64, qd: f64) -> (f64, f64) {
         let x = qd / self.coulomb_velocity;
         let th = x.tanh();
         let mut tau = -self.viscous * qd - self.coulomb * th;
         let mut d = self.viscous + self.coulomb / self.coulomb_velocity * (1.0 - th * th);
-        let mut k = 0.0;
         let pen = if q < self.limits.0 {
             q - self.limits.0
         } else if q > self.limits.1 {
@@ -87,17 +97,26 @@ impl JointParams {
             0.0
         };
         if pen != 0.0 {
-            // one-sided spring-damper; the damper never pulls the joint into the stop
-            let f = -self.stop_stiffness * pen - self.stop_damping * qd;
-            if f * pen <= 0.0 {
-                tau += f;
+            tau -= self.stop_stiffness * pen;
+            // the damper only brakes motion into the stop, it never pulls the joint back in
+            if qd * pen > 0.0 {
+                tau -= self.stop_damping * qd;
                 d += self.stop_damping;
-            } else {
-                tau -= self.stop_stiffness * pen;
             }
-            k = self.stop_stiffness;
         }
-        (tau, d, k)
+        (tau, d)
+    }
+
+    /// Elastic energy stored in the stops, J.
+    pub fn stop_energy(&self, q: f64) -> f64 {
+        let pen = if q < self.limits.0 {
+            q - self.limits.0
+        } else if q > self.limits.1 {
+            q - self.limits.1
+        } else {
+            0.0
+        };
+        0.5 * self.stop_stiffness * pen * pen
     }
 }
 
@@ -106,24 +125,27 @@ impl JointParams {
 /// left untouched.
 pub fn ltl_factor(m: &mut DMatrix<f64>, parents: &[Option<usize>]) -> Result<(), PlantError> {
     let n = parents.len();
+    let ld = m.nrows();
+    // column-major storage: element (r, c) at r + c * ld
+    let a = m.as_mut_slice();
     for k in (0..n).rev() {
-        let pivot = m[(k, k)];
+        let pivot = a[k + k * ld];
         if pivot.is_nan() || pivot <= 0.0 {
             return Err(PlantError::NotPositiveDefinite { joint: k, pivot });
         }
-        let a = pivot.sqrt();
-        m[(k, k)] = a;
+        let d = pivot.sqrt();
+        a[k + k * ld] = d;
         let mut i = parents[k];
         while let Some(ii) = i {
-            m[(k, ii)] /= a;
+            a[k + ii * ld] /= d;
             i = parents[ii];
         }
         let mut i = parents[k];
         while let Some(ii) = i {
-            let lki = m[(k, ii)];
+            let lki = a[k + ii * ld];
             let mut j = Some(ii);
             while let Some(jj) = j {
-                m[(ii, jj)] -= lki * m[(k, jj)];
+                a[ii + jj * ld] -= lki * a[k + jj * ld];
                 j = parents[jj];
             }
             i = parents[ii];
@@ -135,12 +157,14 @@ pub fn ltl_factor(m: &mut DMatrix<f64>, parents: &[Option<usize>]) -> Result<(),
 /// Solves `L^T L x = b` in place (`b` becomes `x`) with the factor of [`ltl_factor`].
 pub fn ltl_solve(l: &DMatrix<f64>, parents: &[Option<usize>], b: &mut [f64]) {
     let n = parents.len();
+    let ld = l.nrows();
+    let a = l.as_slice();
     // L^T y = b (upper triangular, from the leaves up)
     for i in (0..n).rev() {
-        b[i] /= l[(i, i)];
+        b[i] /= a[i + i * ld];
         let mut j = parents[i];
         while let Some(jj) = j {
-            b[jj] -= l[(i, jj)] * b[i];
+            b[jj] -= a[i + jj * ld] * b[i];
             j = parents[jj];
         }
     }
@@ -148,10 +172,10 @@ pub fn ltl_solve(l: &DMatrix<f64>, parents: &[Option<usize>], b: &mut [f64]) {
     for i in 0..n {
         let mut j = parents[i];
         while let Some(jj) = j {
-            b[i] -= l[(i, jj)] * b[jj];
+            b[i] -= a[i + jj * ld] * b[jj];
             j = parents[jj];
         }
-        b[i] /= l[(i, i)];
+        b[i] /= a[i + i * ld];
     }
 }
 
@@ -159,9 +183,9 @@ pub fn ltl_solve(l: &DMatrix<f64>, parents: &[Option<usize>], b: &mut [f64]) {
 #[derive(Debug, Clone)]
 pub struct JointSpace {
     /// joint angles, rad
-    pub q: Vec<f64>,
+    pub q: DVector<f64>,
     /// joint velocities, rad/s
-    pub qd: Vec<f64>,
+    pub qd: DVector<f64>,
     /// per-joint friction and stops
     pub joints: Vec<JointParams>,
     /// parent array of the tree
@@ -169,7 +193,7 @@ pub struct JointSpace {
     /// mass matrix, then its factor (with the implicit terms added)
     pub(crate) m: DMatrix<f64>,
     /// bias forces, then the right-hand side, then the velocity increment
-    pub(crate) rhs: Vec<f64>,
+    pub(crate) rhs: DVector<f64>,
     /// last passive (friction + stop) torques, N m
     pub passive: Vec<f64>,
 }
@@ -189,12 +213,12 @@ impl JointSpace {
             "parent order"
         );
         Self {
-            q: q0.to_vec(),
-            qd: vec![0.0; n],
+            q: DVector::from_column_slice(q0),
+            qd: DVector::zeros(n),
             joints,
             parents,
             m: DMatrix::zeros(n, n),
-            rhs: vec![0.0; n],
+            rhs: DVector::zeros(n),
             passive: vec![0.0; n],
         }
     }
@@ -212,10 +236,10 @@ impl JointSpace {
         dyn_.mass_matrix(&self.q, &mut self.m);
         dyn_.bias(&self.q, &self.qd, gravity, &mut self.rhs);
         for i in 0..self.q.len() {
-            let (tp, d, k) = self.joints[i].passive(self.q[i], self.qd[i]);
+            let (tp, d) = self.joints[i].passive(self.q[i], self.qd[i]);
             self.passive[i] = tp;
-            self.rhs[i] = tau[i] + tp - self.rhs[i] - dt * k * self.qd[i];
-            self.m[(i, i)] += dt * d + dt * dt * k;
+            self.rhs[i] = tau[i] + tp - self.rhs[i];
+            self.m[(i, i)] += dt * d;
         }
     }
 
@@ -240,7 +264,7 @@ impl JointSpace {
     /// Second half of a step: solve for the velocity increment, then semi-implicit Euler.
     pub fn integrate(&mut self, dt: f64) -> Result<(), PlantError> {
         ltl_factor(&mut self.m, &self.parents)?;
-        ltl_solve(&self.m, &self.parents, &mut self.rhs);
+        ltl_solve(&self.m, &self.parents, self.rhs.as_mut_slice());
         for i in 0..self.q.len() {
             self.qd[i] += dt * self.rhs[i];
             self.q[i] += dt * self.qd[i];
@@ -253,8 +277,7 @@ impl JointSpace {
         let n = self.q.len();
         let mut m = DMatrix::zeros(n, n);
         dyn_.mass_matrix(&self.q, &mut m);
-        let qd = nalgebra::DVector::from_column_slice(&self.qd);
-        0.5 * qd.dot(&(&m * &qd))
+        0.5 * self.qd.dot(&(&m * &self.qd))
     }
 }
 
@@ -278,7 +301,7 @@ pub(crate) mod tests {
         fn parents(&self) -> Vec<Option<usize>> {
             vec![None, Some(0)]
         }
-        fn mass_matrix(&mut self, q: &[f64], m: &mut DMatrix<f64>) {
+        fn mass_matrix(&mut self, q: &DVector<f64>, m: &mut DMatrix<f64>) {
             let ([m1, m2], [l1, l2]) = (self.m, self.l);
             let c2 = q[1].cos();
             m[(0, 0)] = (m1 + m2) * l1 * l1 + m2 * l2 * l2 + 2.0 * m2 * l1 * l2 * c2;
@@ -286,7 +309,13 @@ pub(crate) mod tests {
             m[(1, 0)] = m[(0, 1)];
             m[(1, 1)] = m2 * l2 * l2;
         }
-        fn bias(&mut self, q: &[f64], qd: &[f64], g: &Vector3<f64>, h: &mut [f64]) {
+        fn bias(
+            &mut self,
+            q: &DVector<f64>,
+            qd: &DVector<f64>,
+            g: &Vector3<f64>,
+            h: &mut DVector<f64>,
+        ) {
             let ([m1, m2], [l1, l2]) = (self.m, self.l);
             let s2 = q[1].sin();
             let gz = -g.z;
@@ -296,14 +325,11 @@ pub(crate) mod tests {
                 + m2 * gz * l2 * (q[0] + q[1]).sin();
             h[1] = m2 * l1 * l2 * s2 * qd[0] * qd[0] + m2 * gz * l2 * (q[0] + q[1]).sin();
         }
-    }
-
-    impl Pendulum2 {
-        pub(crate) fn potential(&self, q: &[f64], gz: f64) -> f64 {
+        fn potential_energy(&mut self, q: &DVector<f64>, g: &Vector3<f64>) -> f64 {
             let ([m1, m2], [l1, l2]) = (self.m, self.l);
             let z1 = -l1 * q[0].cos();
             let z2 = z1 - l2 * (q[0] + q[1]).cos();
-            gz * (m1 * z1 + m2 * z2)
+            -g.z * (m1 * z1 + m2 * z2)
         }
     }
 
@@ -316,15 +342,17 @@ pub(crate) mod tests {
         let g = Vector3::new(0.0, 0.0, -9.81);
         let mut js = JointSpace::new(&p, &[1.0, -0.5], vec![JointParams::free(); 2]);
         let dt = 1e-4;
-        let e0 = js.kinetic_energy(&mut p) + p.potential(&js.q, 9.81);
-        let scale =
-            p.potential(&[std::f64::consts::PI, 0.0], 9.81) - p.potential(&[0.0, 0.0], 9.81);
+        let e0 = js.kinetic_energy(&mut p) + p.potential_energy(&js.q, &g);
+        let scale = p.potential_energy(
+            &DVector::from_column_slice(&[std::f64::consts::PI, 0.0]),
+            &g,
+        ) - p.potential_energy(&DVector::zeros(2), &g);
         let mut worst: f64 = 0.0;
         for k in 0..100_000 {
             js.assemble(&mut p, &g, &[0.0, 0.0], dt);
             js.integrate(dt).expect("spd");
             if k % 100 == 0 {
-                let e = js.kinetic_energy(&mut p) + p.potential(&js.q, 9.81);
+                let e = js.kinetic_energy(&mut p) + p.potential_energy(&js.q, &g);
                 worst = worst.max((e - e0).abs());
             }
         }

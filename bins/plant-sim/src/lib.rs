@@ -11,6 +11,7 @@
 pub mod contact;
 pub mod dynamics;
 mod error;
+pub mod fast_tree;
 pub mod finger;
 pub mod noise;
 pub mod object;

@@ -17,10 +17,10 @@
 //! in world by `arm.base_position`/`base_rpy`, so gravity is rotated into it.
 
 use nalgebra::{
-    Isometry3, Matrix3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector4,
+    DVector, Isometry3, Matrix3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector4,
 };
 
-use handarm_model::{Chain, skew};
+use handarm_model::{Chain, HandArm, Tree, TreeWorkspace, skew};
 
 use crate::PlantError;
 use crate::contact::{TipContact, TipContactParams, TipState};
@@ -43,6 +43,48 @@ pub struct Kinematics {
     pub tool: Isometry3<f64>,
     /// finger chains, palm -> fingertip contact point; 0 is the thumb
     pub fingers: [Chain<4>; 4],
+}
+
+/// The model crate's rigid-body [`Tree`] as the plant's [`Dynamics`]: CRBA for `M`, RNEA
+/// with `qdd = 0` for the bias, in preallocated workspaces.
+#[derive(Debug, Clone)]
+pub struct TreeDynamics {
+    tree: Tree,
+    ws: TreeWorkspace,
+    zeros: DVector<f64>,
+}
+
+impl TreeDynamics {
+    /// Wraps a tree with its workspace.
+    pub fn new(tree: Tree) -> Self {
+        let ws = tree.workspace();
+        let zeros = DVector::zeros(tree.dof());
+        Self { tree, ws, zeros }
+    }
+}
+
+impl Dynamics for TreeDynamics {
+    fn dof(&self) -> usize {
+        self.tree.dof()
+    }
+    fn parents(&self) -> Vec<Option<usize>> {
+        self.tree.bodies().iter().map(|b| b.parent).collect()
+    }
+    fn mass_matrix(&mut self, q: &DVector<f64>, m: &mut nalgebra::DMatrix<f64>) {
+        self.tree.mass_matrix(q, &mut self.ws, m);
+    }
+    fn bias(
+        &mut self,
+        q: &DVector<f64>,
+        qd: &DVector<f64>,
+        gravity: &Vector3<f64>,
+        h: &mut DVector<f64>,
+    ) {
+        self.tree.rnea(q, qd, &self.zeros, gravity, &mut self.ws, h);
+    }
+    fn potential_energy(&mut self, q: &DVector<f64>, gravity: &Vector3<f64>) -> f64 {
+        self.tree.potential_energy(q, gravity, &mut self.ws)
+    }
 }
 
 /// Everything from the robot description the plant is built from.
@@ -122,9 +164,9 @@ pub struct Plant {
     dynamics: Box<dyn Dynamics + Send>,
     joints: JointSpace,
     servo: ArmServo,
-    gravity_torque: Vec<f64>,
-    zeros: Vec<f64>,
-    tau: Vec<f64>,
+    gravity_torque: DVector<f64>,
+    zeros: DVector<f64>,
+    tau: DVector<f64>,
     drives: [FingerDrive; 4],
     object: RigidBox,
     ground: Ground,
@@ -153,7 +195,46 @@ fn iso(position: &[f64; 3], rpy: &[f64; 3]) -> Isometry3<f64> {
     )
 }
 
+impl RobotParts {
+    /// The parts of a loaded robot description.
+    pub fn from_model(model: &HandArm) -> Self {
+        let m = &model.motor;
+        let motor = MotorParams {
+            stall_torque: m.stall_torque,
+            no_load_speed: m.no_load_speed,
+            inertia: m.output_inertia(),
+            viscous: m.viscous_friction,
+            coulomb: m.coulomb_friction,
+            coulomb_velocity: 0.05,
+        };
+        let tendons = std::array::from_fn(|i| {
+            let t = &model.tendons[i];
+            TendonParams {
+                a: t.a,
+                b: t.b,
+                stiffness: SVector::from(t.stiffness),
+                pretension: SVector::from(t.pretension),
+            }
+        });
+        RobotParts {
+            kinematics: Kinematics {
+                arm: model.arm.clone(),
+                tool: model.tool,
+                fingers: model.fingers.clone(),
+            },
+            dynamics: Box::new(crate::fast_tree::FastTree::new(&model.dynamics)),
+            tendons,
+            motor,
+        }
+    }
+}
+
 impl Plant {
+    /// Builds the plant of a robot description and a (validated) scene.
+    pub fn new(model: &HandArm, scene: &Scene) -> Result<Plant, PlantError> {
+        Plant::from_parts(RobotParts::from_model(model), scene)
+    }
+
     /// Builds the plant from the robot parts and a (validated) scene.
     pub fn from_parts(parts: RobotParts, scene: &Scene) -> Result<Plant, PlantError> {
         let RobotParts {
@@ -188,6 +269,28 @@ impl Plant {
         q0[..6].copy_from_slice(&scene.arm.q0);
         for (i, qf) in scene.hand.q0.iter().enumerate() {
             q0[6 + 4 * i..10 + 4 * i].copy_from_slice(qf);
+        }
+        for (j, lim) in kin.arm.limits().iter().enumerate() {
+            if !lim.contains(q0[j]) {
+                return Err(PlantError::SceneValue {
+                    origin: "scene".into(),
+                    field: format!("arm.q0[{j}]"),
+                    value: format!("{}", q0[j]),
+                    reason: "outside the joint limits of the robot description",
+                });
+            }
+        }
+        for (i, finger) in kin.fingers.iter().enumerate() {
+            for (j, lim) in finger.limits().iter().enumerate() {
+                if !lim.contains(q0[6 + 4 * i + j]) {
+                    return Err(PlantError::SceneValue {
+                        origin: "scene".into(),
+                        field: format!("hand.q0[{i}][{j}]"),
+                        value: format!("{}", q0[6 + 4 * i + j]),
+                        reason: "outside the joint limits of the robot description",
+                    });
+                }
+            }
         }
         let mut params = Vec::with_capacity(DOF);
         for (j, lim) in kin.arm.limits().iter().enumerate() {
@@ -235,9 +338,9 @@ impl Plant {
             dynamics,
             joints,
             servo: ArmServo::new(scene.arm.servo.clone()),
-            gravity_torque: vec![0.0; DOF],
-            zeros: vec![0.0; DOF],
-            tau: vec![0.0; DOF],
+            gravity_torque: DVector::zeros(DOF),
+            zeros: DVector::zeros(DOF),
+            tau: DVector::zeros(DOF),
             drives,
             object: RigidBox::from_scene(scene),
             ground: Ground::from_scene(scene),
@@ -275,7 +378,7 @@ impl Plant {
     /// World pose of the palm and the arm Jacobian (6 x 6, world, at the flange) with the
     /// flange position.
     fn arm_kinematics(&self) -> (Isometry3<f64>, SMatrix<f64, 6, 6>, Vector3<f64>) {
-        let qa = SVector::<f64, 6>::from_column_slice(&self.joints.q[..6]);
+        let qa = SVector::<f64, 6>::from_column_slice(&self.joints.q.as_slice()[..6]);
         let (flange, ja) = self.kin.arm.fk_jacobian(&qa);
         let r = self.base.rotation.to_rotation_matrix();
         let mut jw = SMatrix::<f64, 6, 6>::zeros();
@@ -296,7 +399,8 @@ impl Plant {
         ja: &SMatrix<f64, 6, 6>,
         flange: &Vector3<f64>,
     ) -> (Vector3<f64>, SMatrix<f64, 6, 10>) {
-        let qf = SVector::<f64, 4>::from_column_slice(&self.joints.q[6 + 4 * i..10 + 4 * i]);
+        let qf =
+            SVector::<f64, 4>::from_column_slice(&self.joints.q.as_slice()[6 + 4 * i..10 + 4 * i]);
         let (tip, jf) = self.kin.fingers[i].fk_jacobian(&qf);
         let p = (palm * tip).translation.vector;
         let rp: Matrix3<f64> = *palm.rotation.to_rotation_matrix().matrix();
@@ -327,17 +431,17 @@ impl Plant {
                 );
             }
             let mut g = [0.0; 6];
-            g.copy_from_slice(&self.gravity_torque[..6]);
+            g.copy_from_slice(&self.gravity_torque.as_slice()[..6]);
             let mut qd = [0.0; 6];
-            qd.copy_from_slice(&self.joints.qd[..6]);
+            qd.copy_from_slice(&self.joints.qd.as_slice()[..6]);
             self.servo
                 .update(&inputs.arm_qd_ref, &qd, &g, dt * self.servo_every as f64);
         }
         self.tau.fill(0.0);
-        self.tau[..6].copy_from_slice(&self.servo.torque);
+        self.tau.as_mut_slice()[..6].copy_from_slice(&self.servo.torque);
         // 2. tendons
         for i in 0..4 {
-            let q = Vector4::from_column_slice(&self.joints.q[6 + 4 * i..10 + 4 * i]);
+            let q = Vector4::from_column_slice(&self.joints.q.as_slice()[6 + 4 * i..10 + 4 * i]);
             let t = self.drives[i].joint_torques(&q);
             for j in 0..4 {
                 self.tau[6 + 4 * i + j] += t[j];
@@ -350,9 +454,9 @@ impl Plant {
             self.tip_positions[i] = p;
             let mut qd = SVector::<f64, 10>::zeros();
             qd.fixed_rows_mut::<6>(0)
-                .copy_from_slice(&self.joints.qd[..6]);
+                .copy_from_slice(&self.joints.qd.as_slice()[..6]);
             qd.fixed_rows_mut::<4>(6)
-                .copy_from_slice(&self.joints.qd[6 + 4 * i..10 + 4 * i]);
+                .copy_from_slice(&self.joints.qd.as_slice()[6 + 4 * i..10 + 4 * i]);
             let tw = j * qd;
             let tip = TipState {
                 p,
@@ -374,12 +478,16 @@ impl Plant {
         self.ground.apply_contacts(&mut self.object);
         // 6. motors, against the tendon forces of the current state
         for i in 0..4 {
-            let q = Vector4::from_column_slice(&self.joints.q[6 + 4 * i..10 + 4 * i]);
+            let q = Vector4::from_column_slice(&self.joints.q.as_slice()[6 + 4 * i..10 + 4 * i]);
             self.drives[i].step_motors(&inputs.motor_cmd[i], &q, dt);
         }
         // 7. tree and box
-        self.joints
-            .assemble(self.dynamics.as_mut(), &self.gravity_base, &self.tau, dt);
+        self.joints.assemble(
+            self.dynamics.as_mut(),
+            &self.gravity_base,
+            self.tau.as_slice(),
+            dt,
+        );
         self.joints.integrate(dt)?;
         self.object.integrate(&self.gravity, dt);
         self.steps += 1;
@@ -414,7 +522,7 @@ impl Plant {
             for j in 0..4 {
                 s.joint_angles[j] = measure(
                     &mut self.rng,
-                    self.joints.q[6 + 4 * i + j],
+                    self.joints.q.as_slice()[6 + 4 * i + j],
                     c.joint_angle_noise,
                     c.joint_angle_quantum,
                 );
@@ -440,8 +548,8 @@ impl Plant {
     pub fn arm_state(&self) -> ([f64; 6], [f64; 6]) {
         let mut q = [0.0; 6];
         let mut qd = [0.0; 6];
-        q.copy_from_slice(&self.joints.q[..6]);
-        qd.copy_from_slice(&self.joints.qd[..6]);
+        q.copy_from_slice(&self.joints.q.as_slice()[..6]);
+        qd.copy_from_slice(&self.joints.qd.as_slice()[..6]);
         (q, qd)
     }
 
@@ -454,8 +562,8 @@ impl Plant {
     pub fn finger_state(&self, i: usize) -> ([f64; 4], [f64; 4]) {
         let mut q = [0.0; 4];
         let mut qd = [0.0; 4];
-        q.copy_from_slice(&self.joints.q[6 + 4 * i..10 + 4 * i]);
-        qd.copy_from_slice(&self.joints.qd[6 + 4 * i..10 + 4 * i]);
+        q.copy_from_slice(&self.joints.q.as_slice()[6 + 4 * i..10 + 4 * i]);
+        qd.copy_from_slice(&self.joints.qd.as_slice()[6 + 4 * i..10 + 4 * i]);
         (q, qd)
     }
 
@@ -527,26 +635,20 @@ impl Plant {
         }
     }
 
-    /// Mechanical energy, J: tree and motor kinetic energy, tendon and stop elastic energy,
-    /// box kinetic and potential energy. The tree's gravitational potential is *not*
-    /// included (the dynamics interface has no link positions): compare energies only with
-    /// zero gravity on the robot. Allocates (diagnostics and tests only).
+    /// Mechanical energy, J: tree kinetic and potential energy, motor kinetic energy, tendon
+    /// and stop elastic energy, box kinetic and potential energy (fingertip contact springs
+    /// are not included). Allocates (diagnostics and tests only).
     pub fn energy(&mut self) -> f64 {
-        let mut e = self.joints.kinetic_energy(self.dynamics.as_mut());
+        let mut e = self.joints.kinetic_energy(self.dynamics.as_mut())
+            + self
+                .dynamics
+                .potential_energy(&self.joints.q, &self.gravity_base);
         for (i, d) in self.drives.iter().enumerate() {
-            let q = Vector4::from_column_slice(&self.joints.q[6 + 4 * i..10 + 4 * i]);
+            let q = Vector4::from_column_slice(&self.joints.q.as_slice()[6 + 4 * i..10 + 4 * i]);
             e += d.kinetic_energy() + d.elastic_energy(&q);
         }
         for (j, p) in self.joints.joints.iter().enumerate() {
-            let q = self.joints.q[j];
-            let pen = if q < p.limits.0 {
-                q - p.limits.0
-            } else if q > p.limits.1 {
-                q - p.limits.1
-            } else {
-                0.0
-            };
-            e += 0.5 * p.stop_stiffness * pen * pen;
+            e += p.stop_energy(self.joints.q[j]);
         }
         e += self.object.kinetic_energy() - self.object.mass * self.gravity.dot(&self.object.x);
         e

@@ -1,0 +1,355 @@
+//! Whole-plant tests on the shipped robot description and the thesis scene (the "Done
+//! when" list of issue 5 that needs the full tree; the object-only ones live in `object`).
+
+// Index loops over joints, tendons and motors read like the equations.
+#![allow(clippy::needless_range_loop, clippy::field_reassign_with_default)]
+
+use std::sync::OnceLock;
+
+use handarm_model::HandArm;
+use handarm_plant::dynamics::Dynamics;
+use handarm_plant::fast_tree::FastTree;
+use handarm_plant::finger::tensions;
+use handarm_plant::{Plant, PlantInputs, RobotParts, Scene};
+use nalgebra::{DMatrix, DVector, SVector, Vector4};
+
+fn model() -> &'static HandArm {
+    static M: OnceLock<HandArm> = OnceLock::new();
+    M.get_or_init(|| HandArm::load_shipped().expect("shipped robot description"))
+}
+
+fn scene() -> Scene {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/thesis.toml");
+    Scene::load(&path).expect("thesis scene")
+}
+
+/// A motor position hold as a VLLC would do it: PD on the motor angle plus the duty that
+/// balances the tendon load `B^T f` at the held angle.
+fn hold(plant: &Plant, alpha0: &[SVector<f64, 5>; 4], u: &mut [[f64; 5]; 4]) {
+    for i in 0..4 {
+        let d = plant.drive(i);
+        let f = SVector::<f64, 6>::from(plant.tendon_tensions(i));
+        let load = d.tendons.b.transpose() * f;
+        for j in 0..5 {
+            let ff = -load[j] / d.motor.stall_torque;
+            u[i][j] = ff + 20.0 * (alpha0[i][j] - d.alpha[j]) - 0.1 * d.alpha_d[j];
+        }
+    }
+}
+
+fn alphas(plant: &Plant) -> [SVector<f64, 5>; 4] {
+    std::array::from_fn(|i| plant.drive(i).alpha)
+}
+
+#[test]
+fn energy_is_conserved_without_gravity_damping_or_actuation() {
+    let mut s = scene();
+    s.sim.gravity = [0.0; 3];
+    s.arm.friction = Default::default();
+    s.hand.friction = Default::default();
+    s.arm.stops.damping = 0.0;
+    s.hand.stops.damping = 0.0;
+    s.arm.servo.kp = [0.0; 6];
+    s.arm.servo.ki = [0.0; 6];
+    s.arm.servo.gravity_feedforward = false;
+    s.object.position = [2.0, 2.0, 2.0]; // floating, far from everything
+    let mut parts = RobotParts::from_model(model());
+    parts.motor.stall_torque = 0.0; // windings open: no drive, no back-EMF
+    parts.motor.viscous = 0.0;
+    parts.motor.coulomb = 0.0;
+    let mut p = Plant::from_parts(parts, &s).expect("plant");
+    let qd0 = [0.3, -0.2, 0.25, 0.5, -0.4, 0.6];
+    for j in 0..6 {
+        p.joints_mut().qd[j] = qd0[j];
+    }
+    for i in 0..4 {
+        for (j, v) in [0.5, -0.5, 0.8, -0.8].into_iter().enumerate() {
+            p.joints_mut().qd[6 + 4 * i + j] = v;
+        }
+    }
+    p.object_mut().l = nalgebra::Vector3::new(1e-4, -2e-4, 3e-4);
+    let inputs = PlantInputs::default();
+    // Symplectic Euler has a bounded O(dt) energy error (it conserves a nearby "shadow"
+    // energy) and no drift: compare the mean energy of the first and the last 0.1 s, and
+    // bound the pointwise deviation separately.
+    let mut energies = Vec::with_capacity(10_001);
+    energies.push(p.energy());
+    for _ in 0..10_000 {
+        for _ in 0..10 {
+            p.step(&inputs).expect("step");
+        }
+        energies.push(p.energy());
+    }
+    assert!(p.time() > 9.999);
+    let e0 = energies[0];
+    let mean = |w: &[f64]| w.iter().sum::<f64>() / w.len() as f64;
+    let drift = (mean(&energies[energies.len() - 100..]) - mean(&energies[..100])).abs() / e0;
+    let worst = energies.iter().map(|e| (e - e0).abs()).fold(0.0, f64::max) / e0;
+    assert!(drift < 1e-3, "energy drift {drift:.3e} of {e0:.4} J");
+    assert!(worst < 5e-3, "energy error {worst:.3e} of {e0:.4} J");
+}
+
+#[test]
+fn held_motors_keep_the_finger_still_and_the_tendons_at_pretension() {
+    let mut s = scene();
+    s.sim.gravity = [0.0; 3];
+    let mut p = Plant::new(model(), &s).expect("plant");
+    let a0 = alphas(&p);
+    let q0 = s.hand.q0;
+    let f0: Vec<[f64; 6]> = (0..4).map(|i| p.tendon_tensions(i)).collect();
+    for i in 0..4 {
+        for t in 0..6 {
+            let want = model().tendons[i].pretension[t];
+            assert!(
+                (f0[i][t] - want).abs() < 1e-9,
+                "finger {i} T{}: {} vs {want}",
+                t + 1,
+                f0[i][t]
+            );
+        }
+    }
+    let mut inputs = PlantInputs::default();
+    for _ in 0..1000 {
+        hold(&p, &a0, &mut inputs.motor_cmd);
+        p.tick(&inputs).expect("tick"); // 1 s of 1 ms ticks
+    }
+    for i in 0..4 {
+        let (q, _) = p.finger_state(i);
+        for j in 0..4 {
+            assert!(
+                (q[j] - q0[i][j]).abs() < 1e-5,
+                "finger {i} joint {j} moved to {}",
+                q[j]
+            );
+        }
+        let f = p.tendon_tensions(i);
+        for t in 0..6 {
+            assert!(
+                (f[t] - f0[i][t]).abs() < 1e-2,
+                "finger {i} T{}: {} vs {}",
+                t + 1,
+                f[t],
+                f0[i][t]
+            );
+        }
+    }
+}
+
+#[test]
+fn tendons_restore_a_displaced_joint() {
+    // with the motors where they are, flexing joint 2 stretches some tendons and the torque
+    // they apply, -A^T f, turns it back
+    let p = Plant::new(model(), &scene()).expect("plant");
+    let d = p.drive(1);
+    let (q, _) = p.finger_state(1);
+    for j in 0..4 {
+        let mut qq = Vector4::from(q);
+        qq[j] += 0.01;
+        let f = tensions(&d.tendons, &qq, &d.alpha);
+        let tau = -(d.tendons.a.transpose() * f);
+        assert!(
+            tau[j] < 0.0,
+            "joint {j}: tendon torque {} does not restore",
+            tau[j]
+        );
+    }
+}
+
+#[test]
+fn driving_a_motor_backwards_slackens_its_tendon() {
+    let mut p = Plant::new(model(), &scene()).expect("plant");
+    let a0 = alphas(&p);
+    let mut inputs = PlantInputs::default();
+    let t1 = p.tendon_tensions(1)[0];
+    assert!(t1 > 1.0, "T1 starts pretensioned: {t1}");
+    let mut slack_at = None;
+    for k in 0..500 {
+        hold(&p, &a0, &mut inputs.motor_cmd);
+        // M1 pays T1 out at full duty (B[T1][M1] > 0)
+        inputs.motor_cmd[1][0] = 1.0;
+        p.tick(&inputs).expect("tick");
+        for i in 0..4 {
+            for f in p.tendon_tensions(i) {
+                assert!(f >= 0.0, "negative tension {f}");
+            }
+        }
+        if slack_at.is_none() && p.tendon_tensions(1)[0] == 0.0 {
+            slack_at = Some(k);
+        }
+    }
+    let k = slack_at.expect("T1 went slack");
+    assert!(k < 200, "slack only after {k} ms");
+    assert_eq!(
+        p.tendon_tensions(1)[0],
+        0.0,
+        "T1 stays slack while paid out"
+    );
+    // the other fingers are unaffected
+    assert!(p.tendon_tensions(2)[0] > 1.0);
+}
+
+#[test]
+fn arm_servo_follows_a_velocity_step_within_its_torque_limits() {
+    let s = scene();
+    let mut p = Plant::new(model(), &s).expect("plant");
+    let a0 = alphas(&p);
+    let mut inputs = PlantInputs::default();
+    inputs.arm_qd_ref = [0.5, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let limits = s.arm.servo.torque_limit;
+    let mut settled_at = None;
+    for k in 0..400 {
+        hold(&p, &a0, &mut inputs.motor_cmd);
+        p.tick(&inputs).expect("tick");
+        let (tau, _) = p.servo_torques();
+        for j in 0..6 {
+            assert!(
+                tau[j].abs() <= limits[j],
+                "joint {j} torque {} over {}",
+                tau[j],
+                limits[j]
+            );
+        }
+        let (_, qd) = p.arm_state();
+        if settled_at.is_none() && (qd[0] - 0.5).abs() < 0.01 {
+            settled_at = Some(k);
+        }
+    }
+    let k = settled_at.expect("joint 1 reached the reference");
+    assert!(k < 150, "settled only after {k} ms");
+    let (_, qd) = p.arm_state();
+    assert!((qd[0] - 0.5).abs() < 2e-3, "joint 1 at {}", qd[0]);
+    for j in 1..6 {
+        assert!(qd[j].abs() < 0.02, "joint {j} drifts at {}", qd[j]);
+    }
+    // a step beyond what the motor can give saturates, and the torque stays at the limit
+    inputs.arm_qd_ref = [0.0, 0.0, 0.0, 20.0, 0.0, 0.0];
+    for _ in 0..20 {
+        p.tick(&inputs).expect("tick");
+        let (tau, _) = p.servo_torques();
+        assert!(tau[3].abs() <= limits[3] && tau[3] > 0.0);
+    }
+    assert!(p.servo_torques().1 > 0, "saturation counted");
+}
+
+#[test]
+fn fingertip_contact_engages_pushes_and_releases() {
+    let mut s = scene();
+    s.sim.gravity = [0.0; 3];
+    s.object.size = [0.02; 3]; // small enough to touch only the index fingertip
+    let mut p = Plant::new(model(), &s).expect("plant");
+    let a0 = alphas(&p);
+    // put the box so that the index fingertip is 0.5 mm inside its top face
+    let tip = nalgebra::Vector3::from(p.tip_position(1));
+    let half = p.object().half;
+    p.object_mut().x = tip - nalgebra::Vector3::new(0.0, 0.0, half.z - 5e-4);
+    let mut inputs = PlantInputs::default();
+    hold(&p, &a0, &mut inputs.motor_cmd);
+    p.step(&inputs).expect("step");
+    let c = p.truth().contacts[1];
+    assert!(c.active);
+    assert!(
+        c.force[2] < -0.5,
+        "fingertip pushes down on the box: {:?}",
+        c.force
+    );
+    assert!(
+        (c.margin - s.object.mu.atan()).abs() < 0.05,
+        "along the normal: {}",
+        c.margin
+    );
+    for _ in 0..5 {
+        p.step(&inputs).expect("step");
+    }
+    assert!(p.truth().contacts[1].active);
+    assert!(p.object().v.z < 0.0, "the box is pushed away");
+    assert!(!p.truth().contacts[0].active && !p.truth().contacts[2].active);
+    inputs.open[1] = true;
+    p.step(&inputs).expect("step");
+    let c = p.truth().contacts[1];
+    assert!(!c.active && c.force == [0.0; 3] && c.slips == 0);
+}
+
+#[test]
+fn sensors_are_quantized_noisy_and_seeded() {
+    let mut s = scene();
+    s.sensors.joint_angle_quantum = 1e-3;
+    s.sensors.joint_angle_noise = 2e-3;
+    s.sensors.motor_velocity_noise = 0.01;
+    let mut a = Plant::new(model(), &s).expect("plant");
+    let mut b = Plant::new(model(), &s).expect("plant");
+    let inputs = PlantInputs::default();
+    let mut err = 0.0;
+    let mut n = 0.0;
+    for _ in 0..20 {
+        a.tick(&inputs).expect("tick");
+        b.tick(&inputs).expect("tick");
+        for i in 0..4 {
+            let (sa, sb) = (a.finger_sensors(i), b.finger_sensors(i));
+            assert_eq!(sa, sb, "same seed, same readings");
+            let (q, _) = a.finger_state(i);
+            for j in 0..4 {
+                let k = sa.joint_angles[j] / 1e-3;
+                assert!(
+                    (k - k.round()).abs() < 1e-6,
+                    "not quantized: {}",
+                    sa.joint_angles[j]
+                );
+                err += (sa.joint_angles[j] - q[j]).powi(2);
+                n += 1.0;
+            }
+        }
+    }
+    let rms = (err / n).sqrt();
+    assert!(rms > 1e-3 && rms < 4e-3, "noise rms {rms}");
+    s.sim.seed += 1;
+    let mut c = Plant::new(model(), &s).expect("plant");
+    c.tick(&inputs).expect("tick");
+    let mut a2 = Plant::new(model(), &scene_with(&s, s.sim.seed - 1)).expect("plant");
+    a2.tick(&inputs).expect("tick");
+    assert_ne!(
+        c.finger_sensors(0),
+        a2.finger_sensors(0),
+        "another seed, other noise"
+    );
+}
+
+fn scene_with(s: &Scene, seed: u64) -> Scene {
+    let mut s = s.clone();
+    s.sim.seed = seed;
+    s
+}
+
+#[test]
+fn the_10khz_step_resolves_the_stiffest_modes() {
+    // tendon-loaded phalanges (M_f^-1 A^T K A) and tendon-loaded motors (B^T K B / J) with
+    // the shipped numbers: the symplectic Euler step needs w dt < 2; keep it < 0.5
+    let s = scene();
+    let dt = s.dt();
+    let mut tree = FastTree::new(&model().dynamics);
+    let mut q = DVector::zeros(22);
+    for i in 0..4 {
+        for j in 0..4 {
+            q[6 + 4 * i + j] = s.hand.q0[i][j];
+        }
+    }
+    let mut m = DMatrix::zeros(22, 22);
+    tree.mass_matrix(&q, &mut m);
+    let p = Plant::new(model(), &s).expect("plant");
+    for i in 0..4 {
+        let d = p.drive(i);
+        let k = d.tendons.a.transpose()
+            * nalgebra::SMatrix::<f64, 6, 6>::from_diagonal(&d.tendons.stiffness)
+            * d.tendons.a;
+        let mf = m.view((6 + 4 * i, 6 + 4 * i), (4, 4)).into_owned();
+        let mf = nalgebra::Matrix4::from_fn(|r, c| mf[(r, c)]);
+        // generalized eigenvalues of (K, M_f) through the Cholesky factor of M_f
+        let l = mf.cholesky().expect("spd").l();
+        let li = l.try_inverse().expect("invertible");
+        let w2 = (li * k * li.transpose()).symmetric_eigenvalues().max();
+        let w_joint = w2.sqrt();
+        let w_motor = d.motor_frequency();
+        assert!(w_joint * dt < 0.5, "finger {i}: joint mode {w_joint} rad/s");
+        assert!(w_motor * dt < 0.5, "finger {i}: motor mode {w_motor} rad/s");
+        assert_eq!(d.substeps, 1);
+    }
+}
