@@ -78,7 +78,7 @@ fn default_grace() -> f64 {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProcessSpec {
-    /// unique name, used as the log prefix and passed as `--name`
+    /// unique name, used as the log prefix and the log file's name
     pub name: String,
     /// executable: a bare name is looked up in the binary folder, a path is taken as is
     pub bin: String,
@@ -91,7 +91,7 @@ pub struct ProcessSpec {
     /// the run ends (successfully) when this process exits with status 0
     #[serde(default)]
     pub ends_run: bool,
-    /// pass the common arguments `--name --domain --clock --rate` (default true)
+    /// pass the common arguments `--domain --clock --rate` (default true)
     #[serde(default = "yes")]
     pub common_args: bool,
 }

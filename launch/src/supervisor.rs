@@ -177,7 +177,7 @@ impl Supervisor {
         for (spec, bin) in launch.processes.iter().zip(bins) {
             let mut cmd = Command::new(&bin);
             if spec.common_args {
-                cmd.args(["--name", &spec.name, "--domain", &opts.domain])
+                cmd.args(["--domain", &opts.domain])
                     .args(["--clock", launch.run.clock.as_arg()])
                     .args(["--rate", &spec.rate_hz.to_string()]);
             }

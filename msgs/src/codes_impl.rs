@@ -130,6 +130,28 @@ wire_code! {
     }
 }
 
+wire_code! {
+    /// Kind of the running task phase (thesis Section 5.2), `TaskState::phase_kind`.
+    TaskPhase {
+        /// 1: the arm alone brings the palm to the pre-grasp pose, hand open.
+        Approach = 1,
+        /// 2: the arm holds; fingertips move in Cartesian space to their contact points.
+        Close = 2,
+        /// 3: coordinated hand-arm manipulation of the grasped object (4.32).
+        Manipulate = 3,
+        /// 4: coordinated motion onto the support block.
+        Place = 4,
+        /// 5: the arm holds; fingertips open away from the object.
+        Release = 5,
+        /// 6: arm and hand return to their rest posture.
+        Home = 6,
+        /// 7: every phase completed.
+        Done = 7,
+        /// 8: a phase timed out or a fault stopped the task.
+        Failed = 8,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -154,6 +176,7 @@ mod tests {
         round_trip(AckKind::ALL);
         round_trip(EstopCause::ALL);
         round_trip(ClockModeCode::ALL);
+        round_trip(TaskPhase::ALL);
         assert_eq!(
             SafeReason::try_from(42).unwrap_err().to_string(),
             "unknown SafeReason code 42"

@@ -28,6 +28,7 @@ mod finger;
 mod names;
 mod sim;
 mod system;
+mod task;
 
 pub use arm::{ArmJointState, ArmJointVelRef, PalmGoal, PalmState};
 pub use common::{FixedName, Header, Pose, Twist};
@@ -38,11 +39,12 @@ pub use finger::{
 pub use names::{DomainError, ServiceNames, paths};
 pub use sim::{SimAck, SimClock, SimTruth};
 pub use system::{EStop, ProcessStatus};
+pub use task::TaskState;
 
 /// The wire codes (`u32` on the wire) and their Rust enums.
 pub mod codes {
     pub use crate::codes_impl::{
-        AckKind, ClockModeCode, EstopCause, ProcessState, SafeReason, UnknownCode,
+        AckKind, ClockModeCode, EstopCause, ProcessState, SafeReason, TaskPhase, UnknownCode,
     };
 }
 
@@ -91,4 +93,5 @@ impl_stamped!(
     SimAck,
     ProcessStatus,
     EStop,
+    TaskState,
 );

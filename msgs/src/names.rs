@@ -41,6 +41,8 @@ pub mod paths {
     pub const SIM_ACK_EVENT: &str = "sim/ack_event";
     /// `status/<process>`: [`ProcessStatus`](crate::ProcessStatus).
     pub const STATUS: &str = "status/{name}";
+    /// `task/state`: [`TaskState`](crate::TaskState).
+    pub const TASK_STATE: &str = "task/state";
     /// `system/estop`: [`EStop`](crate::EStop).
     pub const SYSTEM_ESTOP: &str = "system/estop";
 }
@@ -204,6 +206,10 @@ impl ServiceNames {
     /// `<domain>/status/<process>`.
     pub fn status(&self, process: &str) -> String {
         self.build(paths::STATUS, None, Some(process))
+    }
+    /// `<domain>/task/state`.
+    pub fn task_state(&self) -> String {
+        self.build(paths::TASK_STATE, None, None)
     }
     /// `<domain>/system/estop`.
     pub fn system_estop(&self) -> String {

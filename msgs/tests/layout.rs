@@ -134,3 +134,10 @@ fn estop() {
     pin!(EStop, size 56, align 8, name "handarm.EStop.v1",
         { header: 0, source: 16, cause: 48, _reserved: 52 });
 }
+
+#[test]
+fn task_state() {
+    pin!(TaskState, size 224, align 8, name "handarm.TaskState.v1",
+        { header: 0, phase_index: 16, phase_kind: 20, grasp_closed: 24, phase_time: 40,
+          object_ref: 48, object_est: 104, error: 160, gains: 208 });
+}

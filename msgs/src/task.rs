@@ -1,0 +1,33 @@
+//! `task/state`, from mlc-master: where the thesis task (Section 5.2) stands.
+//!
+//! Read by plant-sim (only `grasp_closed`: the "commanded open" that releases a fingertip
+//! contact), by the launcher (progress line) and by recorders. No controller depends on it.
+
+use crate::{FINGERS, Header, Pose};
+use iceoryx2::prelude::*;
+
+/// `task/state`, from mlc-master, every MLC cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("handarm.TaskState.v1")]
+pub struct TaskState {
+    /// Common header.
+    pub header: Header,
+    /// Index of the running phase in the task file, from 0.
+    pub phase_index: u32,
+    /// `codes::TaskPhase` of the running phase.
+    pub phase_kind: u32,
+    /// Per finger: 1 while the hand is commanded closed on the object at that fingertip
+    /// (a contact may engage), 0 while commanded open (the contact releases).
+    pub grasp_closed: [u32; FINGERS],
+    /// Time since the running phase began, s.
+    pub phase_time: f64,
+    /// Object reference pose (frame a of the thesis) in frame 0.
+    pub object_ref: Pose,
+    /// Estimated object pose (frame b) in frame 0, from the fingertips (4.12)-(4.23).
+    pub object_est: Pose,
+    /// Global error e = (d, rho) (2.20), (2.22): m, rad, frame 0.
+    pub error: [f64; 6],
+    /// Current MLC gains (gamma_H, gamma_A), 1/s (4.32).
+    pub gains: [f64; 2],
+}
