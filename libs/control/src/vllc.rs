@@ -185,7 +185,7 @@ impl MotorPid {
         let g = self.gains;
         if self.primed && dt > 0.0 {
             let raw = -(measured - self.last_measured) / dt;
-            // first-order filter, exact discretisation-free form that is stable for any dt
+            // first-order low-pass, backward-Euler discretised: stable for any dt
             let a = dt / (g.derivative_filter + dt);
             self.derivative += (raw - self.derivative) * a;
         }
@@ -604,6 +604,13 @@ impl Vllc {
     /// The SAFE hold point, if in SAFE.
     pub fn hold_point(&self) -> Option<&MotorVector> {
         self.hold.as_ref()
+    }
+
+    /// Back to rest: PID state cleared, SAFE hold point forgotten (e.g. after the motor
+    /// drivers were switched off).
+    pub fn reset(&mut self) {
+        self.pid.reset();
+        self.hold = None;
     }
 
     fn finish(

@@ -508,3 +508,24 @@ fn non_finite_input_is_refused() {
     );
     assert!(vllc.hold_point().is_none());
 }
+
+/// `reset` forgets the PID integral and the SAFE hold point.
+#[test]
+fn reset_clears_pid_and_hold() {
+    let p = params(&nominal(), 10.0);
+    let mut vllc = Vllc::new(p).unwrap();
+    for _ in 0..10 {
+        vllc.safe_step(
+            None,
+            &MotorVector::repeat(0.1),
+            &MotorVector::repeat(-1.0),
+            1e-3,
+        )
+        .unwrap();
+    }
+    assert!(vllc.hold_point().is_some());
+    assert!(vllc.pid().integral().amax() > 0.0);
+    vllc.reset();
+    assert!(vllc.hold_point().is_none());
+    assert_eq!(vllc.pid().integral(), &MotorVector::zeros());
+}
