@@ -27,5 +27,51 @@ fn step(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, step);
+fn parts(c: &mut Criterion) {
+    use handarm_plant::dynamics::{Dynamics, TreeFactor};
+    use nalgebra::{DMatrix, DVector, Vector3};
+    let model = HandArm::load_shipped().expect("shipped robot description");
+    let mut tree = handarm_plant::fast_tree::FastTree::new(&model.dynamics);
+    let mut ws = model.dynamics.workspace();
+    let q = DVector::from_fn(22, |i, _| 0.1 + 0.01 * i as f64);
+    let qd = DVector::from_fn(22, |i, _| 0.2 - 0.01 * i as f64);
+    let g = Vector3::new(0.0, 0.0, -9.81);
+    let mut m = DMatrix::zeros(22, 22);
+    let mut h = DVector::zeros(22);
+    let mut k = 0.0;
+    c.bench_function("fast_tree_mass_matrix", |b| {
+        b.iter(|| {
+            // a new configuration each time, so no cached rotations
+            k += 1e-9;
+            let mut qq = q.clone();
+            qq[0] += k;
+            tree.mass_matrix(&qq, &mut m)
+        })
+    });
+    c.bench_function("fast_tree_bias", |b| {
+        b.iter(|| tree.bias(&q, &qd, &g, &mut h))
+    });
+    c.bench_function("model_tree_mass_matrix", |b| {
+        b.iter(|| model.dynamics.mass_matrix(&q, &mut ws, &mut m))
+    });
+    c.bench_function("model_tree_rnea", |b| {
+        b.iter(|| {
+            model
+                .dynamics
+                .rnea(&q, &qd, &DVector::zeros(22), &g, &mut ws, &mut h)
+        })
+    });
+    tree.mass_matrix(&q, &mut m);
+    let parents = tree.parents();
+    let mut f = TreeFactor::new(&parents);
+    let mut x = vec![1.0; 22];
+    c.bench_function("tree_factor_solve_22", |b| {
+        b.iter(|| {
+            f.factor(&m).expect("spd");
+            f.solve(&mut x);
+        })
+    });
+}
+
+criterion_group!(benches, step, parts);
 criterion_main!(benches);

@@ -50,6 +50,13 @@ pub trait Dynamics {
     fn potential_energy(&mut self, q: &DVector<f64>, gravity: &Vector3<f64>) -> f64;
 }
 
+/// The smooth sign `s(x) = x / sqrt(1 + x^2)` of the regularized Coulomb friction and its
+/// slope `(1 + x^2)^(-3/2)` (cheaper than `tanh`, same shape: odd, saturating, slope 1 at 0).
+pub fn smooth_sign(x: f64) -> (f64, f64) {
+    let r = 1.0 / (1.0 + x * x).sqrt();
+    (x * r, r * r * r)
+}
+
 /// Per-joint friction and limit stops.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JointParams {
@@ -57,7 +64,8 @@ pub struct JointParams {
     pub viscous: f64,
     /// Coulomb friction level, N m
     pub coulomb: f64,
-    /// Coulomb regularization velocity, rad/s: `tau = -c tanh(qd / v)`
+    /// Coulomb regularization velocity, rad/s: `tau = -c s(qd / v)` with the smooth sign
+    /// `s(x) = x / sqrt(1 + x^2)`
     pub coulomb_velocity: f64,
     /// lower and upper limit, rad
     pub limits: (f64, f64),
@@ -85,10 +93,9 @@ impl JointParams {
     /// conserves energy); it is stable while `sqrt(k / M_jj) dt < 2`, far from the case for
     /// the shipped stops at 10 kHz (below 0.3).
     fn passive(&self, q: f64, qd: f64) -> (f64, f64) {
-        let x = qd / self.coulomb_velocity;
-        let th = x.tanh();
-        let mut tau = -self.viscous * qd - self.coulomb * th;
-        let mut d = self.viscous + self.coulomb / self.coulomb_velocity * (1.0 - th * th);
+        let (sg, slope) = smooth_sign(qd / self.coulomb_velocity);
+        let mut tau = -self.viscous * qd - self.coulomb * sg;
+        let mut d = self.viscous + self.coulomb / self.coulomb_velocity * slope;
         let pen = if q < self.limits.0 {
             q - self.limits.0
         } else if q > self.limits.1 {
@@ -120,62 +127,118 @@ impl JointParams {
     }
 }
 
-/// In-place sparse `L^T L` factorization of a tree-structured SPD matrix (Featherstone 2005).
-/// On return the lower triangle of `m` holds `L` (with `M = L^T L`); the upper triangle is
-/// left untouched.
-pub fn ltl_factor(m: &mut DMatrix<f64>, parents: &[Option<usize>]) -> Result<(), PlantError> {
-    let n = parents.len();
-    let ld = m.nrows();
-    // column-major storage: element (r, c) at r + c * ld
-    let a = m.as_mut_slice();
-    for k in (0..n).rev() {
-        let pivot = a[k + k * ld];
-        if pivot.is_nan() || pivot <= 0.0 {
-            return Err(PlantError::NotPositiveDefinite { joint: k, pivot });
-        }
-        let d = pivot.sqrt();
-        a[k + k * ld] = d;
-        let mut i = parents[k];
-        while let Some(ii) = i {
-            a[k + ii * ld] /= d;
-            i = parents[ii];
-        }
-        let mut i = parents[k];
-        while let Some(ii) = i {
-            let lki = a[k + ii * ld];
-            let mut j = Some(ii);
-            while let Some(jj) = j {
-                a[ii + jj * ld] -= lki * a[k + jj * ld];
-                j = parents[jj];
-            }
-            i = parents[ii];
-        }
-    }
-    Ok(())
+/// Sparse `L^T L` factorization of a tree-structured SPD matrix (Featherstone 2005),
+/// stored packed: row `k` of `L` holds only its diagonal and its entries at the ancestors
+/// of joint `k`, contiguously, in the order parent, grandparent, ... . Because the
+/// ancestors of an ancestor `i` of `k` are a suffix of `k`'s list, every update of the
+/// factorization is a contiguous slice operation.
+#[derive(Debug, Clone)]
+pub struct TreeFactor {
+    /// start of each packed row in `vals`
+    start: Vec<usize>,
+    /// ancestors of each joint, nearest first, concatenated (row k: `anc[start[k] - k..]`)
+    anc: Vec<usize>,
+    /// packed rows: `[L_kk, L_k,anc_0, L_k,anc_1, ...]`
+    vals: Vec<f64>,
 }
 
-/// Solves `L^T L x = b` in place (`b` becomes `x`) with the factor of [`ltl_factor`].
-pub fn ltl_solve(l: &DMatrix<f64>, parents: &[Option<usize>], b: &mut [f64]) {
-    let n = parents.len();
-    let ld = l.nrows();
-    let a = l.as_slice();
-    // L^T y = b (upper triangular, from the leaves up)
-    for i in (0..n).rev() {
-        b[i] /= a[i + i * ld];
-        let mut j = parents[i];
-        while let Some(jj) = j {
-            b[jj] -= a[i + jj * ld] * b[i];
-            j = parents[jj];
+impl TreeFactor {
+    /// Storage for a tree with these parents (a parent index is smaller than its child's).
+    pub fn new(parents: &[Option<usize>]) -> Self {
+        let mut start = Vec::with_capacity(parents.len() + 1);
+        let mut anc = Vec::new();
+        let mut len = 0;
+        for k in 0..parents.len() {
+            start.push(len);
+            let mut j = parents[k];
+            let mut d = 0;
+            while let Some(jj) = j {
+                anc.push(jj);
+                d += 1;
+                j = parents[jj];
+            }
+            len += 1 + d;
+        }
+        start.push(len);
+        Self {
+            start,
+            anc,
+            vals: vec![0.0; len],
         }
     }
-    // L x = y (lower triangular, from the root down)
-    for i in 0..n {
-        let mut j = parents[i];
-        while let Some(jj) = j {
-            b[i] -= a[i + jj * ld] * b[jj];
-            j = parents[jj];
+
+    fn row_len(&self, k: usize) -> usize {
+        self.start[k + 1] - self.start[k]
+    }
+
+    fn ancestors(&self, k: usize) -> &[usize] {
+        // row k has 1 + d_k values and d_k ancestors; the ancestor lists are concatenated
+        let a0 = self.start[k] - k;
+        &self.anc[a0..a0 + self.row_len(k) - 1]
+    }
+
+    /// Copies the tree pattern of the symmetric `m` (lower triangle) and factorizes it.
+    pub fn factor(&mut self, m: &DMatrix<f64>) -> Result<(), PlantError> {
+        let n = self.start.len() - 1;
+        for k in 0..n {
+            let s0 = self.start[k];
+            self.vals[s0] = m[(k, k)];
+            let a0 = s0 - k;
+            for t in 0..self.row_len(k) - 1 {
+                self.vals[s0 + 1 + t] = m[(k, self.anc[a0 + t])];
+            }
         }
-        b[i] /= a[i + i * ld];
+        for k in (0..n).rev() {
+            let s0 = self.start[k];
+            let len = self.row_len(k);
+            let (before, row_k) = self.vals.split_at_mut(s0);
+            let row_k = &mut row_k[..len];
+            let pivot = row_k[0];
+            if pivot.is_nan() || pivot <= 0.0 {
+                return Err(PlantError::NotPositiveDefinite { joint: k, pivot });
+            }
+            let d = pivot.sqrt();
+            row_k[0] = d;
+            let inv = 1.0 / d;
+            for v in &mut row_k[1..] {
+                *v *= inv;
+            }
+            let a0 = s0 - k;
+            for t in 0..len - 1 {
+                let i = self.anc[a0 + t];
+                let lki = row_k[1 + t];
+                // row i = [L_ii, L_i,anc(i)...] matches row_k[1 + t..]
+                let si = self.start[i];
+                let row_i = &mut before[si..si + len - 1 - t];
+                for (x, y) in row_i.iter_mut().zip(&row_k[1 + t..]) {
+                    *x -= lki * y;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Solves `L^T L x = b` in place (`b` becomes `x`) with the last factor.
+    pub fn solve(&self, b: &mut [f64]) {
+        let n = self.start.len() - 1;
+        // L^T y = b (upper triangular, from the leaves up)
+        for i in (0..n).rev() {
+            let row = &self.vals[self.start[i]..self.start[i + 1]];
+            b[i] /= row[0];
+            let bi = b[i];
+            for (&j, l) in self.ancestors(i).iter().zip(&row[1..]) {
+                b[j] -= l * bi;
+            }
+        }
+        // L x = y (lower triangular, from the root down)
+        for i in 0..n {
+            let row = &self.vals[self.start[i]..self.start[i + 1]];
+            let mut acc = b[i];
+            for (&j, l) in self.ancestors(i).iter().zip(&row[1..]) {
+                acc -= l * b[j];
+            }
+            b[i] = acc / row[0];
+        }
     }
 }
 
@@ -190,8 +253,10 @@ pub struct JointSpace {
     pub joints: Vec<JointParams>,
     /// parent array of the tree
     pub parents: Vec<Option<usize>>,
-    /// mass matrix, then its factor (with the implicit terms added)
+    /// mass matrix (with the implicit terms added)
     pub(crate) m: DMatrix<f64>,
+    /// its sparse factor
+    factor: TreeFactor,
     /// bias forces, then the right-hand side, then the velocity increment
     pub(crate) rhs: DVector<f64>,
     /// last passive (friction + stop) torques, N m
@@ -205,6 +270,7 @@ impl JointSpace {
         assert_eq!(q0.len(), n, "q0 length");
         assert_eq!(joints.len(), n, "joint params length");
         let parents = dyn_.parents();
+        let factor = TreeFactor::new(&parents);
         assert!(
             parents
                 .iter()
@@ -218,6 +284,7 @@ impl JointSpace {
             joints,
             parents,
             m: DMatrix::zeros(n, n),
+            factor,
             rhs: DVector::zeros(n),
             passive: vec![0.0; n],
         }
@@ -263,8 +330,8 @@ impl JointSpace {
 
     /// Second half of a step: solve for the velocity increment, then semi-implicit Euler.
     pub fn integrate(&mut self, dt: f64) -> Result<(), PlantError> {
-        ltl_factor(&mut self.m, &self.parents)?;
-        ltl_solve(&self.m, &self.parents, self.rhs.as_mut_slice());
+        self.factor.factor(&self.m)?;
+        self.factor.solve(self.rhs.as_mut_slice());
         for i in 0..self.q.len() {
             self.qd[i] += dt * self.rhs[i];
             self.q[i] += dt * self.qd[i];
@@ -422,13 +489,13 @@ pub(crate) mod tests {
     proptest! {
         #![proptest_config(ProptestConfig { cases: 128, failure_persistence: None, ..ProptestConfig::default() })]
         #[test]
-        fn ltl_solves_like_dense_cholesky(seed in any::<u64>(), n in 1usize..23) {
+        fn tree_factor_solves_like_dense_cholesky(seed in any::<u64>(), n in 1usize..23) {
             let (parents, m) = tree_and_matrix(seed, n);
             let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
-            let mut f = m.clone();
-            ltl_factor(&mut f, &parents).expect("spd");
+            let mut f = TreeFactor::new(&parents);
+            f.factor(&m).expect("spd");
             let mut x = b.clone();
-            ltl_solve(&f, &parents, &mut x);
+            f.solve(&mut x);
             let dense = m.clone().cholesky().expect("spd").solve(&nalgebra::DVector::from_column_slice(&b));
             for i in 0..n {
                 prop_assert!((x[i] - dense[i]).abs() < 1e-8 * (1.0 + dense[i].abs()), "{} vs {}", x[i], dense[i]);

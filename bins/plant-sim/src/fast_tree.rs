@@ -135,7 +135,7 @@ impl Dynamics for FastTree {
                 self.s[p].composite = self.s[p].composite.combined(&moved);
             }
         }
-        m.fill(0.0);
+        // every entry of the tree pattern is written; the others (zero for a tree) are left
         for i in 0..n {
             let s = self.bodies[i].axis.into_inner();
             let c = &self.s[i].composite;

@@ -14,10 +14,10 @@
 //! as a DC motor on its torque-speed line, `tau_m = tau_stall (u - alphadot / w0)`, where
 //! `tau_stall` and the no-load speed `w0` are the data-sheet values at 4.8 V, plus rotor
 //! inertia reflected through the gear (`J = J_rotor N^2`, added to the gear inertia), and
-//! viscous and regularized Coulomb friction. The VLLC's PID output is this duty.
+//! viscous and regularized Coulomb friction (smooth sign, see `dynamics`). The VLLC's PID output is this duty.
 //!
 //! ## Integration and stability
-//! The motor is `J alphaddot = tau_m + B^T f - b alphadot - c tanh(alphadot / v)`. Its
+//! The motor is `J alphaddot = tau_m + B^T f - b alphadot - c s(alphadot / v)`. Its
 //! speed-proportional terms (`tau_stall / w0`, `b`, the Coulomb slope) are taken implicitly,
 //! so any rotor inertia is stable; the tendon spring is explicit (symplectic Euler, with the
 //! joint side) and needs `w dt < 2` with `w^2 = max eig(B^T K B) / J`, which
@@ -174,9 +174,8 @@ impl FingerDrive {
             let tau_t = self.tendons.b.transpose() * f;
             for j in 0..5 {
                 let w = self.alpha_d[j];
-                let x = w / m.coulomb_velocity;
-                let th = x.tanh();
-                let c_slope = m.coulomb / m.coulomb_velocity * (1.0 - th * th);
+                let (th, slope) = crate::dynamics::smooth_sign(w / m.coulomb_velocity);
+                let c_slope = m.coulomb / m.coulomb_velocity * slope;
                 let drive = m.stall_torque * clamp_duty(u[j]);
                 let back = m.stall_torque / m.no_load_speed + m.viscous;
                 let num = m.inertia * w + h * (drive + tau_t[j] - m.coulomb * th + c_slope * w);

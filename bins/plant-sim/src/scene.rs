@@ -93,7 +93,8 @@ pub struct ServoConfig {
     pub gravity_feedforward: bool,
 }
 
-/// Joint friction: viscous plus regularized Coulomb, tau = -b qd - c tanh(qd / v).
+/// Joint friction: viscous plus regularized Coulomb, tau = -b qd - c s(qd / v), with the
+/// smooth sign s(x) = x / sqrt(1 + x^2).
 /// The lists have one entry per joint (6 for the arm, 4 for a finger); omitted means zero.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
