@@ -197,7 +197,8 @@ where
             Some(w) => j * w.sigma_inv,
             None => *j,
         };
-        let svd = SVD::try_new(j_bar, true, true, f64::EPSILON, 500).ok_or(
+        // Unordered: the damping is per singular value, no sorting needed.
+        let svd = SVD::try_new_unordered(j_bar, true, true, f64::EPSILON, 500).ok_or(
             ControlError::SvdNoConvergence {
                 what: "weighted Jacobian",
             },
