@@ -268,3 +268,79 @@ fn arm_tracks_a_moving_goal() {
     let ramp = twist.norm() / llc.config().gamma;
     assert!(worst < 1e-3 * ramp, "tracking error {worst} vs ramp {ramp}");
 }
+
+/// The shipped DIST-Hand (robots/): every finger's LLC drives its contact point to a
+/// reachable ref with V decreasing at every cycle, and the arm LLC with the shipped tool
+/// offset (4.55) does the same for the palm.
+#[test]
+fn shipped_hand_arm() {
+    let ha = handarm_model::HandArm::load_shipped().expect("shipped robot description");
+    for (f, chain) in ha.fingers.iter().enumerate() {
+        let llc = finger_llc(chain);
+        let mid = SVector::<f64, 4>::from_fn(|i, _| {
+            let l = chain.limits()[i];
+            l.lower + 0.4 * (l.upper - l.lower)
+        });
+        let mut q = mid;
+        let target = mid + SVector::<f64, 4>::new(0.1, 0.15, -0.1, 0.1);
+        let tip_ref = chain.fk(&target).translation.vector;
+        let mut v = Vec::new();
+        for _ in 0..1500 {
+            let (tip, jacobian) = tip_and_jacobian(chain, &q);
+            let out = llc
+                .step(&FingerLlcInput {
+                    q,
+                    jacobian,
+                    tip,
+                    tip_ref,
+                    tip_vel_ref: Vector3::zeros(),
+                })
+                .unwrap();
+            v.push(out.lyapunov);
+            q += out.qdot * DT;
+        }
+        assert_monotone(&v).unwrap_or_else(|e| panic!("finger {f}: {e}"));
+        assert!(
+            v[v.len() - 1] < 1e-2 * v[0],
+            "finger {f}: V {} -> {}",
+            v[0],
+            v[v.len() - 1]
+        );
+    }
+
+    let t = ha.tool.translation.vector;
+    let r = ha.tool.rotation.coords; // [x, y, z, w]
+    let config = ArmLlcConfig {
+        tool: ToolOffset {
+            translation: [t.x, t.y, t.z],
+            rotation: [r.x, r.y, r.z, r.w],
+        },
+        ..ArmLlcConfig::default()
+    };
+    let qdot_max = SVector::<f64, 6>::from_fn(|i, _| ha.arm.limits()[i].velocity);
+    let llc = ArmLlc::new(config, qdot_max).unwrap();
+    let mut q = q_nominal();
+    let goal_q = q + SVector::<f64, 6>::new(0.1, -0.1, 0.1, 0.2, -0.2, 0.3);
+    let goal = ha.arm.fk(&goal_q) * llc.tool();
+    let mut v = Vec::new();
+    for _ in 0..2500 {
+        let (flange, jacobian) = ha.arm.fk_jacobian(&q);
+        let out = llc
+            .step(&ArmLlcInput {
+                flange,
+                jacobian,
+                goal,
+                goal_twist: Vector6::zeros(),
+            })
+            .unwrap();
+        v.push(out.lyapunov);
+        q += out.qdot * DT;
+    }
+    assert_monotone(&v).unwrap();
+    assert!(
+        v[v.len() - 1] < 1e-4 * v[0],
+        "arm: V {} -> {}",
+        v[0],
+        v[v.len() - 1]
+    );
+}
