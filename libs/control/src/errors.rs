@@ -1,6 +1,6 @@
 //! Pose errors between a frame and its goal: position error d (2.20), rotation error rho
 //! by the Versors Lemma (2.21)-(2.22) with the small-angle branch (2.56)-(2.58), and the
-//! rate of rho by (2.74) (with (2.61)-(2.72) for the axis rate) and by (2.76).
+//! rate of rho by (2.74) (the axis rate of (2.61)-(2.72) in closed form) and by (2.76).
 //!
 //! Conventions: every vector is projected on the base frame <0>; rho is the axis-angle
 //! vector of the rotation `R R_a^T` that carries the goal attitude `R_a` onto the actual
@@ -136,12 +136,15 @@ pub fn rotation_error(r: &Rotation3<f64>, r_a: &Rotation3<f64>, eps: f64) -> Rot
 /// `w` is the angular velocity omega of the actual frame, `w_a` that of the goal
 /// (omega*), both in <0>. `err` must come from [`rotation_error`] on the same `r`, `r_a`.
 ///
-/// - Regular and near-pi branches, (2.74): rho_dot = u_dot theta + u u^T (omega - omega*).
-///   The axis rate is obtained as in (2.61)-(2.72): `*u = R^T u` (2.61) is solved from
-///   `[(I - R_ba); *u^T] *u_dot = [R^T (omega* - omega) x *u; 0]` by the left
-///   pseudoinverse (2.72), with `R_ba = R^T R_a`; then u_dot = R *u_dot + omega x u. The
-///   thesis writes `*u_dot + [omega x] u` in (2.64), leaving the projection R of `*u_dot`
-///   onto <0> implicit; it is explicit here.
+/// - Regular and near-pi branches, (2.74): rho_dot = u_dot theta + u u^T (omega - omega*),
+///   theta_dot = u^T (omega - omega*) (2.73). The axis rate u_dot is the solution of
+///   (2.66)-(2.72) (see [`axis_rate_by_2_72`]), computed here in closed form because the
+///   thesis' system (2.70) has condition number ~ 1/theta^2: solved by (2.72) it loses
+///   all precision for small angles above eps (measured: rho_dot off by 0.46 rad/s at
+///   theta = 2e-6). With Omega = omega - R R*^T omega* (the angular velocity of R R*^T)
+///   and Omega_perp its part orthogonal to u,
+///   `theta u_dot = (theta / 2) cot(theta / 2) Omega_perp - (theta / 2) u x Omega`,
+///   well conditioned on the whole (0, pi].
 /// - Small-angle branch, (2.76):
 ///   rho~_dot = 1/2 (alpha I - R R*^T)(omega - omega*) + 1/2 (R* R^T - R R*^T) omega*.
 pub fn rotation_error_rate(
@@ -153,30 +156,50 @@ pub fn rotation_error_rate(
 ) -> Vector3<f64> {
     let rm = r.matrix();
     let ram = r_a.matrix();
+    let rel = rm * ram.transpose();
     match err.branch {
         RotationBranch::SmallAngle => {
-            let rel = rm * ram.transpose();
             0.5 * (Matrix3::identity() * err.alpha - rel) * (w - w_a)
                 + 0.5 * (rel.transpose() - rel) * w_a
         }
         RotationBranch::Regular | RotationBranch::NearPi => {
             let u = err.axis;
-            let u_star = rm.transpose() * u; // (2.61)
-            let r_ba = rm.transpose() * ram;
-            // (2.70)-(2.71): A (4x3), b (4); solve by (A^T A)^-1 A^T b (2.72).
-            let i_minus = Matrix3::identity() - r_ba;
-            let rhs = (rm.transpose() * (w_a - w)).cross(&u_star);
-            let ata = i_minus.transpose() * i_minus + u_star * u_star.transpose();
-            let atb = i_minus.transpose() * rhs; // the fourth row of b is 0
-            let u_star_dot = ata
-                .try_inverse()
-                .map(|inv| inv * atb)
-                .unwrap_or_else(Vector3::zeros);
-            let u_dot = rm * u_star_dot + w.cross(&u); // (2.64)
-            let theta_dot = u.dot(&(w - w_a)); // (2.73)
-            u_dot * err.theta + u * theta_dot // (2.74)
+            let half = 0.5 * err.theta;
+            let omega = w - rel * w_a;
+            let theta_dot = u.dot(&(w - w_a)); // (2.73), equal to u . omega
+            let omega_perp = omega - u * u.dot(&omega);
+            let theta_u_dot =
+                omega_perp * (half * half.cos() / half.sin()) - u.cross(&omega) * half;
+            theta_u_dot + u * theta_dot // (2.74)
         }
     }
+}
+
+/// The axis rate u_dot (base frame) as the thesis computes it, (2.61)-(2.72): `*u = R^T u`
+/// (2.61) and `*u_dot` from `[(I - R_ba); *u^T] *u_dot = [R^T (omega* - omega) x *u; 0]`
+/// by the left pseudoinverse (2.72), `R_ba = R^T R_a`; then u_dot = R *u_dot + omega x u.
+///
+/// The thesis writes `*u_dot + [omega x] u` in (2.64), leaving the projection R of
+/// `*u_dot` onto <0> implicit; it is explicit here. Ill-conditioned for small theta (see
+/// [`rotation_error_rate`], which uses the equivalent closed form); kept as the reference
+/// the closed form is tested against. Returns None if theta = 0 (u undefined).
+pub fn axis_rate_by_2_72(
+    r: &Rotation3<f64>,
+    r_a: &Rotation3<f64>,
+    axis: &Vector3<f64>,
+    w: &Vector3<f64>,
+    w_a: &Vector3<f64>,
+) -> Option<Vector3<f64>> {
+    let rm = r.matrix();
+    let u_star = rm.transpose() * axis; // (2.61)
+    let r_ba = rm.transpose() * r_a.matrix();
+    // (2.70)-(2.71): A (4x3), b (4); solve by (A^T A)^-1 A^T b (2.72).
+    let i_minus = Matrix3::identity() - r_ba;
+    let rhs = (rm.transpose() * (w_a - w)).cross(&u_star);
+    let ata = i_minus.transpose() * i_minus + u_star * u_star.transpose();
+    let atb = i_minus.transpose() * rhs; // the fourth row of b is 0
+    let u_star_dot = ata.try_inverse()? * atb;
+    Some(rm * u_star_dot + w.cross(axis)) // (2.64), projected on <0>
 }
 
 /// Global pose error e = col(d, rho) (2.24) of `actual` with respect to `goal`, both poses

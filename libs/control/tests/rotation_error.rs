@@ -145,3 +145,35 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(config(256, 0x5eed_0007))]
+
+    /// Small angles in the regular branch (theta just above eps = 1e-6): (2.74) stays exact
+    /// (the thesis' (2.72) solve would lose all digits here).
+    #[test]
+    fn rho_dot_regular_small_angles(r_a in rotation(), u in axis(), log_theta in -5.7..-1.0f64,
+                                    w in vec3(1.0), w_a in vec3(1.0)) {
+        let theta = 10f64.powf(log_theta);
+        let r = Rotation3::from_axis_angle(&u, theta) * r_a;
+        let e = rotation_error(&r, &r_a, DEFAULT_SIN_EPS);
+        prop_assert_eq!(e.branch, RotationBranch::Regular);
+        let rate = rotation_error_rate(&r, &r_a, &e, &w, &w_a);
+        let h = theta * 1e-3;
+        let fd = rho_fd(&r, &r_a, &w, &w_a, DEFAULT_SIN_EPS, h);
+        prop_assert!((rate - fd).norm() < 1e-6 * (1.0 + fd.norm()), "theta {}: rate {:?} fd {:?}", theta, rate, fd);
+    }
+
+    /// The closed form of the axis rate equals the thesis' (2.66)-(2.72) solution where
+    /// that one is well conditioned.
+    #[test]
+    fn axis_rate_closed_form_equals_2_72(r_a in rotation(), u in axis(), theta in 0.1..(PI - 0.1),
+                                         w in vec3(1.0), w_a in vec3(1.0)) {
+        let r = Rotation3::from_axis_angle(&u, theta) * r_a;
+        let e = rotation_error(&r, &r_a, DEFAULT_SIN_EPS);
+        let rate = rotation_error_rate(&r, &r_a, &e, &w, &w_a);
+        let u_dot = handarm_control::errors::axis_rate_by_2_72(&r, &r_a, &e.axis, &w, &w_a).unwrap();
+        let thesis = u_dot * e.theta + e.axis * e.axis.dot(&(w - w_a)); // (2.74)
+        prop_assert!((rate - thesis).norm() < 1e-9 * (1.0 + rate.norm()));
+    }
+}
