@@ -1,0 +1,152 @@
+//! The one error enum of the runtime.
+
+use std::time::Duration;
+
+/// Everything that can go wrong in the runtime. iceoryx2's own errors are carried as their
+/// debug text (`what`), next to the service they concern.
+#[derive(Debug, thiserror::Error)]
+pub enum RuntimeError {
+    /// The domain cannot name services.
+    #[error("invalid domain")]
+    Domain(#[from] handarm_msgs::DomainError),
+    /// A name is not a valid iceoryx2 service, node or file name.
+    #[error("invalid name {name:?}: {what}")]
+    Name {
+        /// The name.
+        name: String,
+        /// What is wrong with it.
+        what: String,
+    },
+    /// Creating the iceoryx2 node (or cleaning up dead nodes) failed.
+    #[error("iceoryx2 node {node:?}: {what}")]
+    Node {
+        /// The node (process) name.
+        node: String,
+        /// The iceoryx2 error.
+        what: String,
+    },
+    /// Opening or creating a service failed (e.g. a peer with another payload layout).
+    #[error("service {service:?}: cannot open or create: {what}")]
+    Service {
+        /// The full service name.
+        service: String,
+        /// The iceoryx2 error.
+        what: String,
+    },
+    /// Creating a port (publisher, subscriber, listener, notifier) failed.
+    #[error("service {service:?}: cannot create {port}: {what}")]
+    Port {
+        /// The full service name.
+        service: String,
+        /// Which kind of port.
+        port: &'static str,
+        /// The iceoryx2 error.
+        what: String,
+    },
+    /// Sending, receiving or notifying on a port failed.
+    #[error("service {service:?}: {op} failed: {what}")]
+    Io {
+        /// The full service name.
+        service: String,
+        /// `send`, `receive`, `notify`, `wait`.
+        op: &'static str,
+        /// The iceoryx2 error.
+        what: String,
+    },
+    /// Installing the SIGINT/SIGTERM handlers failed.
+    #[error("cannot install signal handler for signal {signal}")]
+    Signal {
+        /// The signal number.
+        signal: i32,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Setting up tracing failed (a subscriber was already installed, bad RUST_LOG).
+    #[error("cannot set up logging: {what}")]
+    Logging {
+        /// What failed.
+        what: String,
+    },
+    /// A rate that does not give a whole number of ticks, or is not positive.
+    #[error(
+        "rate {rate_hz} Hz does not fit tick rate {tick_rate_hz} Hz (period must be a whole number >= 1 of ticks)"
+    )]
+    Rate {
+        /// The process rate.
+        rate_hz: f64,
+        /// The lockstep tick rate.
+        tick_rate_hz: f64,
+    },
+    /// The lockstep master did not hear from every expected participant in time.
+    #[error("lockstep: participants {missing:?} did not register within {timeout:?}")]
+    RegisterTimeout {
+        /// The names that never registered.
+        missing: Vec<String>,
+        /// How long the master waited.
+        timeout: Duration,
+    },
+    /// Participants due at a tick did not acknowledge it within the wall-clock timeout.
+    #[error("lockstep: participants {missing:?} did not ack tick {tick} within {timeout:?}")]
+    AckTimeout {
+        /// The tick k.
+        tick: u64,
+        /// The names of the participants that did not ack.
+        missing: Vec<String>,
+        /// The wall-clock timeout.
+        timeout: Duration,
+    },
+    /// A lockstep participant saw no clock tick for it within the wall-clock timeout.
+    #[error(
+        "lockstep participant {name:?}: no clock tick within {timeout:?} (last tick served: {last_tick:?})"
+    )]
+    ClockTimeout {
+        /// The participant.
+        name: String,
+        /// The last tick it served, if any.
+        last_tick: Option<u64>,
+        /// The wall-clock timeout.
+        timeout: Duration,
+    },
+    /// A second participant registered under a name already in use.
+    #[error("lockstep: participant name {name:?} registered twice (ids {first} and {second})")]
+    DuplicateParticipant {
+        /// The name.
+        name: String,
+        /// The id registered first.
+        first: u64,
+        /// The id registered second.
+        second: u64,
+    },
+    /// The process's cycle function failed.
+    #[error("cycle {cycle} failed: {what}")]
+    Cycle {
+        /// The cycle index.
+        cycle: u64,
+        /// The failure.
+        what: String,
+    },
+}
+
+impl RuntimeError {
+    pub(crate) fn io(service: &str, op: &'static str, e: impl std::fmt::Debug) -> Self {
+        RuntimeError::Io {
+            service: service.to_owned(),
+            op,
+            what: format!("{e:?}"),
+        }
+    }
+    pub(crate) fn port(service: &str, port: &'static str, e: impl std::fmt::Debug) -> Self {
+        RuntimeError::Port {
+            service: service.to_owned(),
+            port,
+            what: format!("{e:?}"),
+        }
+    }
+    pub(crate) fn service(service: &str, e: impl std::fmt::Debug) -> Self {
+        RuntimeError::Service {
+            service: service.to_owned(),
+            what: format!("{e:?}"),
+        }
+    }
+}

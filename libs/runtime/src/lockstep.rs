@@ -1,0 +1,403 @@
+//! The lockstep executor (DESIGN.md, "Two clock modes"): simulated time, deterministic.
+//!
+//! **Master** (plant-sim), per tick k: publish sensors stamped t_k (caller), then
+//! [`LockstepMaster::step`] publishes `sim/clock` k, wakes exactly the participants whose
+//! period divides k (one event service `sim/wake/<name>` each, so a process not due is not
+//! woken), and waits for their acks on `sim/ack` with a wall-clock timeout that is a fault
+//! ([`RuntimeError::AckTimeout`] names who did not ack), never a hang. Then the caller reads
+//! the commands stamped t_k ([`InputKind::Sensor`](crate::InputKind) rule: at or before
+//! t_k) and integrates to t_(k+1).
+//!
+//! **Participant** (controllers): registers its name and period in ticks, waits for its wake,
+//! runs one cycle with the [`Tick`] of k (inputs picked by [`InputKind`](crate::InputKind)),
+//! publishes outputs stamped t_k, acks k; says bye on an orderly exit.
+//!
+//! Why it is deterministic: at tick k every sample a participant may use is already in its
+//! port (sensors went out before the clock; peer samples stamped before t_k were acked before
+//! tick k began), and samples that may or may not have arrived yet (peers' t_k outputs) are
+//! excluded by the "strictly before t_k" rule.
+
+use crate::node::{Ipc, Runtime};
+use crate::ports::{InputKind, Publisher, Subscriber};
+use crate::{ClockMode, RuntimeError, StopFlag, Tick};
+use handarm_msgs::codes::AckKind;
+use handarm_msgs::{FixedName, SimAck, SimClock};
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::notifier::Notifier;
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+/// Longest single wait slice, so that stop requests and timeouts are seen promptly.
+const SLICE: Duration = Duration::from_millis(20);
+/// A participant repeats its registration this often until its first tick.
+const REGISTER_EVERY: Duration = Duration::from_millis(50);
+
+struct Member {
+    id: u64,
+    period: u32,
+    /// First tick this member serves (registrations during a run join at the next multiple).
+    first_tick: u64,
+    wake: Notifier<Ipc>,
+    acked: Option<u64>,
+}
+
+/// The clock master side (plant-sim).
+pub struct LockstepMaster<'rt> {
+    rt: &'rt Runtime,
+    clock: Publisher<SimClock>,
+    acks: iceoryx2::port::subscriber::Subscriber<Ipc, SimAck, ()>,
+    ack_event: Listener<Ipc>,
+    members: BTreeMap<String, Member>,
+    k: u64,
+    dt_ns: u64,
+    timeout: Duration,
+}
+
+impl std::fmt::Debug for LockstepMaster<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LockstepMaster")
+            .field("k", &self.k)
+            .field("dt_ns", &self.dt_ns)
+            .field("members", &self.members.keys().collect::<Vec<_>>())
+            .finish()
+    }
+}
+
+impl<'rt> LockstepMaster<'rt> {
+    /// A master ticking every `dt_ns`, failing when an ack takes longer than `timeout`.
+    pub fn new(rt: &'rt Runtime, dt_ns: u64, timeout: Duration) -> Result<Self, RuntimeError> {
+        let names = rt.names();
+        let ack_event = rt.listener(&names.sim_ack_event())?;
+        let acks = rt.raw_subscriber::<SimAck>(&names.sim_ack())?;
+        let clock = rt.publisher::<SimClock>(&names.sim_clock())?;
+        Ok(Self {
+            rt,
+            clock,
+            acks,
+            ack_event,
+            members: BTreeMap::new(),
+            k: 0,
+            dt_ns,
+            timeout,
+        })
+    }
+
+    /// The tick about to run: publish sensors stamped with its `t_ns`, then call
+    /// [`step`](Self::step).
+    pub fn tick(&self) -> Tick {
+        Tick {
+            k: self.k,
+            t_ns: self.k * self.dt_ns,
+            dt_ns: self.dt_ns,
+            mode: ClockMode::Lockstep,
+        }
+    }
+
+    /// Names of the registered participants.
+    pub fn participants(&self) -> Vec<String> {
+        self.members.keys().cloned().collect()
+    }
+
+    /// Waits until every participant in `names` has registered (before tick 0, so that a run
+    /// is reproducible). Fails naming the missing ones after `timeout`.
+    pub fn wait_for(
+        &mut self,
+        names: &[&str],
+        timeout: Duration,
+        stop: &StopFlag,
+    ) -> Result<(), RuntimeError> {
+        let start = Instant::now();
+        loop {
+            self.drain_acks()?;
+            let missing: Vec<String> = names
+                .iter()
+                .filter(|n| !self.members.contains_key(**n))
+                .map(|n| n.to_string())
+                .collect();
+            if missing.is_empty() || stop.is_set() {
+                return Ok(());
+            }
+            if start.elapsed() > timeout {
+                return Err(RuntimeError::RegisterTimeout { missing, timeout });
+            }
+            self.wait_slice(timeout.saturating_sub(start.elapsed()))?;
+        }
+    }
+
+    /// Runs tick k: publishes `sim/clock` k, wakes the participants due at k and waits for
+    /// their acks. Returns the tick that ran; the next call runs k + 1.
+    pub fn step(&mut self) -> Result<Tick, RuntimeError> {
+        let tick = self.tick();
+        let clock = SimClock {
+            tick: tick.k,
+            t_ns: tick.t_ns,
+            dt_ns: self.dt_ns,
+            ..Default::default()
+        };
+        self.clock.publish(tick.t_ns, clock)?;
+        self.drain_acks()?;
+        let k = tick.k;
+        let sim_wake = self.rt.names().sim_wake("");
+        for (name, m) in &self.members {
+            if m.due(k) {
+                m.wake
+                    .notify()
+                    .map_err(|e| RuntimeError::io(&format!("{sim_wake}{name}"), "notify", e))?;
+            }
+        }
+        let start = Instant::now();
+        loop {
+            self.drain_acks()?;
+            let missing: Vec<String> = self
+                .members
+                .iter()
+                .filter(|(_, m)| m.due(k) && m.acked != Some(k))
+                .map(|(n, _)| n.clone())
+                .collect();
+            if missing.is_empty() {
+                break;
+            }
+            if start.elapsed() > self.timeout {
+                return Err(RuntimeError::AckTimeout {
+                    tick: k,
+                    missing,
+                    timeout: self.timeout,
+                });
+            }
+            self.wait_slice(self.timeout.saturating_sub(start.elapsed()))?;
+        }
+        self.k += 1;
+        Ok(tick)
+    }
+
+    fn wait_slice(&self, remaining: Duration) -> Result<(), RuntimeError> {
+        let wait = remaining.min(SLICE).max(Duration::from_micros(100));
+        match self.ack_event.timed_wait(|_| {}, wait) {
+            // a signal ends the wait early; the caller re-checks its stop flag
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(e) => Err(RuntimeError::io(
+                &self.rt.names().sim_ack_event(),
+                "wait",
+                e,
+            )),
+        }
+    }
+
+    fn drain_acks(&mut self) -> Result<(), RuntimeError> {
+        let service = self.rt.names().sim_ack();
+        loop {
+            let sample = self
+                .acks
+                .receive()
+                .map_err(|e| RuntimeError::io(&service, "receive", e))?;
+            let Some(sample) = sample else { return Ok(()) };
+            let ack = *sample.payload();
+            drop(sample);
+            let name = ack.name.as_str().to_owned();
+            match AckKind::try_from(ack.kind) {
+                Ok(AckKind::Register) => self.register(name, &ack)?,
+                Ok(AckKind::Ack) => {
+                    if let Some(m) = self.members.get_mut(&name)
+                        && m.id == ack.participant_id
+                        && ack.tick == self.k
+                    {
+                        m.acked = Some(ack.tick);
+                    }
+                }
+                Ok(AckKind::Bye) => {
+                    if self
+                        .members
+                        .get(&name)
+                        .is_some_and(|m| m.id == ack.participant_id)
+                    {
+                        tracing::info!(participant = %name, tick = ack.tick, "lockstep participant left");
+                        self.members.remove(&name);
+                    }
+                }
+                Err(e) => {
+                    tracing::warn!(error = %e, participant = %name, "ignoring sim/ack sample")
+                }
+            }
+        }
+    }
+
+    fn register(&mut self, name: String, ack: &SimAck) -> Result<(), RuntimeError> {
+        if let Some(m) = self.members.get(&name) {
+            if m.id == ack.participant_id {
+                return Ok(()); // a repeated registration
+            }
+            return Err(RuntimeError::DuplicateParticipant {
+                name,
+                first: m.id,
+                second: ack.participant_id,
+            });
+        }
+        let period = ack.period_ticks.max(1);
+        // Join at the next multiple of the period that has not started yet.
+        let first_tick = self.k.div_ceil(period as u64) * period as u64;
+        let wake = self.rt.notifier(&self.rt.names().sim_wake(&name))?;
+        tracing::info!(participant = %name, period, first_tick, "lockstep participant registered");
+        self.members.insert(
+            name,
+            Member {
+                id: ack.participant_id,
+                period,
+                first_tick,
+                wake,
+                acked: None,
+            },
+        );
+        Ok(())
+    }
+}
+
+impl Member {
+    fn due(&self, k: u64) -> bool {
+        k >= self.first_tick && k.is_multiple_of(self.period as u64)
+    }
+}
+
+/// The participant side (every controller process).
+pub struct LockstepParticipant {
+    name: String,
+    fixed: FixedName,
+    id: u64,
+    period: u32,
+    clock: Subscriber<SimClock>,
+    ack: Publisher<SimAck>,
+    wake: Listener<Ipc>,
+    ack_event: Notifier<Ipc>,
+    timeout: Duration,
+    last_tick: Option<u64>,
+    last_register: Option<Instant>,
+    ack_service: String,
+}
+
+impl std::fmt::Debug for LockstepParticipant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LockstepParticipant")
+            .field("name", &self.name)
+            .field("period", &self.period)
+            .field("last_tick", &self.last_tick)
+            .finish()
+    }
+}
+
+impl LockstepParticipant {
+    /// Joins the lockstep run of `rt`'s domain as `rt.process()`, running every
+    /// `period_ticks` ticks. Create every other port first: the master may start ticking as
+    /// soon as it hears the registration.
+    pub fn new(rt: &Runtime, period_ticks: u32, timeout: Duration) -> Result<Self, RuntimeError> {
+        let names = rt.names();
+        let name = rt.process().to_owned();
+        let wake = rt.listener(&names.sim_wake(&name))?;
+        let clock = rt.subscriber::<SimClock>(&names.sim_clock(), InputKind::Sensor)?;
+        let ack_event = rt.notifier(&names.sim_ack_event())?;
+        let ack = rt.publisher::<SimAck>(&names.sim_ack())?;
+        static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        let id = ((std::process::id() as u64) << 32)
+            | COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let mut p = Self {
+            fixed: FixedName::new(&name),
+            name,
+            id,
+            period: period_ticks.max(1),
+            clock,
+            ack,
+            wake,
+            ack_event,
+            timeout,
+            last_tick: None,
+            last_register: None,
+            ack_service: names.sim_ack(),
+        };
+        p.send(AckKind::Register, 0, 0)?;
+        Ok(p)
+    }
+
+    /// The period in ticks.
+    pub fn period_ticks(&self) -> u32 {
+        self.period
+    }
+
+    /// Waits for the next tick this participant is due at. `None` when `stop` was set.
+    /// Fails with [`RuntimeError::ClockTimeout`] when no tick comes within the timeout.
+    pub fn next_tick(&mut self, stop: &StopFlag) -> Result<Option<SimClock>, RuntimeError> {
+        let start = Instant::now();
+        loop {
+            if stop.is_set() {
+                return Ok(None);
+            }
+            if let Some(c) = self.clock.latest()?.copied()
+                && self.last_tick.is_none_or(|last| c.tick > last)
+                && c.tick.is_multiple_of(self.period as u64)
+            {
+                return Ok(Some(c));
+            }
+            if self.last_tick.is_none()
+                && self
+                    .last_register
+                    .is_none_or(|t| t.elapsed() > REGISTER_EVERY)
+            {
+                self.send(AckKind::Register, 0, 0)?;
+            }
+            if start.elapsed() > self.timeout {
+                return Err(RuntimeError::ClockTimeout {
+                    name: self.name.clone(),
+                    last_tick: self.last_tick,
+                    timeout: self.timeout,
+                });
+            }
+            let wait = self
+                .timeout
+                .saturating_sub(start.elapsed())
+                .min(SLICE)
+                .max(Duration::from_micros(100));
+            match self.wake.timed_wait(|_| {}, wait) {
+                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                Err(e) => return Err(RuntimeError::io(&self.name, "wait", e)),
+            }
+        }
+    }
+
+    /// The [`Tick`] a cycle at `clock` runs with (dt = the participant's period).
+    pub fn tick_of(&self, clock: &SimClock) -> Tick {
+        Tick {
+            k: clock.tick,
+            t_ns: clock.t_ns,
+            dt_ns: clock.dt_ns * self.period as u64,
+            mode: ClockMode::Lockstep,
+        }
+    }
+
+    /// Acknowledges `clock`'s tick: call after publishing the outputs stamped t_k.
+    pub fn ack(&mut self, clock: &SimClock) -> Result<(), RuntimeError> {
+        self.last_tick = Some(clock.tick);
+        self.send(AckKind::Ack, clock.tick, clock.t_ns)
+    }
+
+    /// Leaves the run in order.
+    pub fn bye(&mut self) -> Result<(), RuntimeError> {
+        let tick = self.last_tick.unwrap_or(0);
+        self.send(AckKind::Bye, tick, 0)
+    }
+
+    fn send(&mut self, kind: AckKind, tick: u64, stamp_ns: u64) -> Result<(), RuntimeError> {
+        if kind == AckKind::Register {
+            self.last_register = Some(Instant::now());
+        }
+        let ack = SimAck {
+            participant_id: self.id,
+            name: self.fixed,
+            tick,
+            kind: kind.code(),
+            period_ticks: self.period,
+            ..Default::default()
+        };
+        self.ack.publish(stamp_ns, ack)?;
+        self.ack_event
+            .notify()
+            .map_err(|e| RuntimeError::io(&self.ack_service, "notify", e))?;
+        Ok(())
+    }
+}

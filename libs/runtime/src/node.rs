@@ -1,0 +1,326 @@
+//! One iceoryx2 node per process, scoped to the run's domain, with start-up cleanup of the
+//! resources of dead nodes.
+//!
+//! Domain isolation has two layers: every service name starts with `<domain>/`
+//! ([`ServiceNames`]), and the iceoryx2 config prefix is `hdm.<domain>.`, so every file of the
+//! run in `/dev/shm` and `/tmp/iceoryx2` carries the domain (and `.` cannot occur in a
+//! domain, so no domain's prefix is a prefix of another's). Node listing and dead-node cleanup
+//! use that config, so they see exactly the nodes of one domain.
+
+use crate::RuntimeError;
+use crate::ports::{InputKind, Publisher, Subscriber};
+use handarm_msgs::{ServiceNames, Stamped};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::*;
+use std::fmt::Debug;
+
+/// The iceoryx2 service flavour used everywhere: inter-process, single-threaded ports.
+pub(crate) type Ipc = ipc::Service;
+
+/// Buffer of every subscriber. Two is the minimum the lockstep "newest sample stamped before
+/// t_k" rule needs (the producer may already have pushed its t_k sample on top of the t_(k-1)
+/// one); four leaves room for scheduling noise in real-time mode. Safe overflow drops the
+/// oldest, so the newest always wins and publishers never block.
+pub const SUBSCRIBER_BUFFER: usize = 4;
+/// Samples kept for late subscribers (a goal published once still reaches a late starter).
+pub const HISTORY: usize = 1;
+/// Publishers per service (`system/estop` and `sim/ack` have many writers).
+pub const MAX_PUBLISHERS: usize = 24;
+/// Subscribers per service (controllers, the launcher, recorders, tests).
+pub const MAX_SUBSCRIBERS: usize = 16;
+/// Nodes per service.
+pub const MAX_NODES: usize = 40;
+
+/// The iceoryx2 config prefix of `domain`: `hdm.<domain>.`.
+pub fn shm_prefix(domain: &str) -> String {
+    format!("hdm.{domain}.")
+}
+
+/// How many dead nodes the start-up cleanup removed, and how many it could not.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Cleanup {
+    /// Dead nodes whose resources were removed.
+    pub removed: u64,
+    /// Dead nodes that could not be removed (permissions, another cleaner).
+    pub failed: u64,
+}
+
+/// A process's handle on its domain: the iceoryx2 node, the service names, and the factories
+/// of typed ports.
+pub struct Runtime {
+    names: ServiceNames,
+    process: String,
+    config: Config,
+    node: std::mem::ManuallyDrop<Node<Ipc>>,
+    cleanup: Cleanup,
+}
+
+impl Drop for Runtime {
+    /// Drops the node; if it was the last node of the domain, also removes the domain's
+    /// persistent node counter segment (`*.global_mgmt` in `/dev/shm`), so that a finished
+    /// run leaves no file at all.
+    fn drop(&mut self) {
+        // SAFETY: `node` is not used after this point.
+        unsafe { std::mem::ManuallyDrop::drop(&mut self.node) };
+        remove_counter_if_empty(&self.config);
+    }
+}
+
+/// Removes the domain's node counter segment if no node (alive or dead) is left.
+fn remove_counter_if_empty(config: &Config) -> bool {
+    let mut others = false;
+    let _ = Node::<Ipc>::list(config, |state| {
+        tracing::debug!(node = ?state.node_id(), "node still in the domain");
+        others = true;
+        CallbackProgression::Stop
+    });
+    if others {
+        return false;
+    }
+    // SAFETY: no node of the domain exists any more. A node of the domain being created this
+    // very moment keeps its mapping of the counter; its id stays unique through its process
+    // id and creation time.
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Ipc>(config) }.unwrap_or(false)
+}
+
+/// Cleans a domain from outside (the launcher after a run, test harnesses): removes the
+/// resources of its dead nodes and, if no node is left, its node counter, so that nothing of
+/// the domain stays in `/dev/shm`.
+pub fn clean_domain(domain: &str) -> Result<Cleanup, RuntimeError> {
+    let config = domain_config(domain)?;
+    let cleanup = remove_dead_nodes(&config);
+    remove_counter_if_empty(&config);
+    Ok(cleanup)
+}
+
+impl Debug for Runtime {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Runtime")
+            .field("domain", &self.names.domain())
+            .field("process", &self.process)
+            .field("cleanup", &self.cleanup)
+            .finish()
+    }
+}
+
+impl Runtime {
+    /// Joins `domain` as `process`: removes what dead nodes of the domain left behind, then
+    /// creates this process's node. Signals are left to [`StopFlag`](crate::StopFlag).
+    pub fn new(domain: &str, process: &str) -> Result<Self, RuntimeError> {
+        let names = ServiceNames::new(domain)?;
+        let config = domain_config(domain)?;
+        let cleanup = remove_dead_nodes(&config);
+        if cleanup.removed + cleanup.failed > 0 {
+            tracing::info!(
+                domain,
+                removed = cleanup.removed,
+                failed = cleanup.failed,
+                "removed resources of dead nodes"
+            );
+        }
+        let node_name = NodeName::new(process).map_err(|e| RuntimeError::Name {
+            name: process.to_owned(),
+            what: format!("{e:?}"),
+        })?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>()
+            .map_err(|e| RuntimeError::Node {
+                node: process.to_owned(),
+                what: format!("{e:?}"),
+            })?;
+        Ok(Self {
+            names,
+            process: process.to_owned(),
+            config,
+            node: std::mem::ManuallyDrop::new(node),
+            cleanup,
+        })
+    }
+
+    /// The service names of this domain.
+    pub fn names(&self) -> &ServiceNames {
+        &self.names
+    }
+
+    /// The process name given at creation.
+    pub fn process(&self) -> &str {
+        &self.process
+    }
+
+    /// What the start-up cleanup removed.
+    pub fn cleanup(&self) -> Cleanup {
+        self.cleanup
+    }
+
+    /// The iceoryx2 config of the domain (prefix `hdm.<domain>.`).
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// The underlying iceoryx2 node (for what this API does not cover).
+    pub fn node(&self) -> &Node<Ipc> {
+        &self.node
+    }
+
+    /// Removes the resources of dead nodes of the domain again (e.g. after a child died).
+    pub fn cleanup_dead_nodes(&self) -> Cleanup {
+        remove_dead_nodes(&self.config)
+    }
+
+    fn service<T>(
+        &self,
+        service: &str,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>,
+        RuntimeError,
+    >
+    where
+        T: Debug + ZeroCopySend + 'static,
+    {
+        let name = service_name(service)?;
+        self.node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .enable_safe_overflow(true)
+            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+            .history_size(HISTORY)
+            .subscriber_max_borrowed_samples(1)
+            .max_publishers(MAX_PUBLISHERS)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| RuntimeError::service(service, e))
+    }
+
+    /// A publisher on the full service name `service` (from [`Runtime::names`]).
+    pub fn publisher<T>(&self, service: &str) -> Result<Publisher<T>, RuntimeError>
+    where
+        T: Debug + ZeroCopySend + Stamped + Copy + 'static,
+    {
+        let inner = self
+            .service::<T>(service)?
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| RuntimeError::port(service, "publisher", e))?;
+        Ok(Publisher::new(service.to_owned(), inner))
+    }
+
+    /// A subscriber on the full service name `service`; `kind` decides which sample a
+    /// lockstep cycle sees ([`InputKind`]).
+    pub fn subscriber<T>(
+        &self,
+        service: &str,
+        kind: InputKind,
+    ) -> Result<Subscriber<T>, RuntimeError>
+    where
+        T: Debug + ZeroCopySend + Stamped + Copy + 'static,
+    {
+        let inner = self
+            .service::<T>(service)?
+            .subscriber_builder()
+            .buffer_size(SUBSCRIBER_BUFFER)
+            .create()
+            .map_err(|e| RuntimeError::port(service, "subscriber", e))?;
+        Ok(Subscriber::new(service.to_owned(), inner, kind))
+    }
+
+    /// A plain iceoryx2 subscriber that sees every sample (the lockstep master's acks).
+    pub(crate) fn raw_subscriber<T>(
+        &self,
+        service: &str,
+    ) -> Result<iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>, RuntimeError>
+    where
+        T: Debug + ZeroCopySend + 'static,
+    {
+        self.service::<T>(service)?
+            .subscriber_builder()
+            .buffer_size(SUBSCRIBER_BUFFER)
+            .create()
+            .map_err(|e| RuntimeError::port(service, "subscriber", e))
+    }
+
+    fn event(
+        &self,
+        service: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, RuntimeError> {
+        let name = service_name(service)?;
+        self.node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(MAX_PUBLISHERS)
+            .max_listeners(2)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| RuntimeError::service(service, e))
+    }
+
+    /// A listener on the event service `service` (lockstep wake-ups).
+    pub(crate) fn listener(&self, service: &str) -> Result<Listener<Ipc>, RuntimeError> {
+        self.event(service)?
+            .listener_builder()
+            .create()
+            .map_err(|e| RuntimeError::port(service, "listener", e))
+    }
+
+    /// A notifier on the event service `service` (lockstep wake-ups).
+    pub(crate) fn notifier(&self, service: &str) -> Result<Notifier<Ipc>, RuntimeError> {
+        self.event(service)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| RuntimeError::port(service, "notifier", e))
+    }
+}
+
+fn service_name(service: &str) -> Result<ServiceName, RuntimeError> {
+    ServiceName::new(service).map_err(|e| RuntimeError::Name {
+        name: service.to_owned(),
+        what: format!("{e:?}"),
+    })
+}
+
+/// The iceoryx2 config of a domain: defaults (no config file is read, so a stray
+/// `iceoryx2.toml` cannot change a run), prefix `hdm.<domain>.`, dead-node cleanup when a
+/// node is created.
+pub fn domain_config(domain: &str) -> Result<Config, RuntimeError> {
+    ServiceNames::new(domain)?;
+    let mut config = Config::default();
+    let prefix = shm_prefix(domain);
+    config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| RuntimeError::Name {
+        name: prefix.clone(),
+        what: format!("{e:?}"),
+    })?;
+    config.global.node.cleanup_dead_nodes_on_creation = true;
+    config.global.node.cleanup_dead_nodes_on_destruction = true;
+    config.global.service.cleanup_dead_nodes_on_open = true;
+    Ok(config)
+}
+
+/// Lists the nodes of the domain of `config` and removes the resources of every dead one.
+pub fn remove_dead_nodes(config: &Config) -> Cleanup {
+    let mut dead = Vec::new();
+    let listed = Node::<Ipc>::list(config, |state| {
+        if let NodeState::Dead(view) = state {
+            dead.push(view);
+        }
+        CallbackProgression::Continue
+    });
+    if let Err(e) = listed {
+        tracing::warn!(error = ?e, "cannot list iceoryx2 nodes for cleanup");
+    }
+    let mut out = Cleanup::default();
+    for view in dead {
+        match view.blocking_remove_stale_resources(std::time::Duration::from_millis(500)) {
+            Ok(()) => out.removed += 1,
+            Err(e) => {
+                tracing::warn!(error = ?e, "cannot remove the resources of a dead node");
+                out.failed += 1;
+            }
+        }
+    }
+    out
+}

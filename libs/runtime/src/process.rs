@@ -1,0 +1,294 @@
+//! The frame of every handarm process: runtime, signals, `system/estop`, `status/<process>`
+//! at 10 Hz, and the choice of executor from `--clock`.
+
+use crate::lockstep::LockstepParticipant;
+use crate::node::Runtime;
+use crate::ports::{InputKind, Publisher, Subscriber};
+use crate::realtime::{Flow, RealtimeExecutor, RtOptions, apply_rt};
+use crate::safety::{Health, NO_INPUT};
+use crate::stats::CycleStats;
+use crate::{Args, ClockMode, RuntimeError, StopFlag, Tick};
+use handarm_msgs::codes::{ClockModeCode, EstopCause, ProcessState, SafeReason};
+use handarm_msgs::{EStop, FixedName, ProcessStatus};
+
+/// Status samples go out every 100 ms of the run's clock (10 Hz).
+pub const STATUS_PERIOD_NS: u64 = 100_000_000;
+/// Timing windows hold this many cycles (enough for 10 Hz reports up to 40 kHz).
+pub const STATS_WINDOW: usize = 4096;
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunSummary {
+    /// Cycles run.
+    pub cycles: u64,
+    /// Deadlines missed (real-time).
+    pub overruns: u64,
+    /// SAFE reason and input at the end, if latched.
+    pub safe: Option<(SafeReason, u32)>,
+}
+
+/// One handarm process: its [`Runtime`], stop flag, health, and the status/estop plumbing.
+///
+/// ```no_run
+/// # fn main() -> Result<(), handarm_runtime::RuntimeError> {
+/// use handarm_runtime::{Args, Flow, InputKind, Input, Process};
+/// use handarm_msgs::{ArmJointState, ArmJointVelRef};
+/// let args = Args::with_domain("handarm");
+/// let mut p = Process::new("llc-arm", &args)?;
+/// let names = p.runtime().names().clone();
+/// let sub = p.runtime().subscriber::<ArmJointState>(&names.arm_joint_state(), InputKind::Sensor)?;
+/// let mut joints = Input::new(sub, 0, 10_000_000);
+/// let mut out = p.runtime().publisher::<ArmJointVelRef>(&names.arm_joint_vel_ref())?;
+/// p.run(500.0, |tick, health| {
+///     let q = joints.read(tick, health)?.copied();
+///     let cmd = match q {
+///         Some(_) if !health.is_safe() => ArmJointVelRef::default(), // the control law here
+///         _ => ArmJointVelRef::default(),                          // SAFE: zero velocity
+///     };
+///     out.publish_at(tick, cmd)?;
+///     Ok(Flow::Continue)
+/// })?;
+/// # Ok(()) }
+/// ```
+pub struct Process {
+    // Ports first: fields drop in order, and the runtime must go last (its drop checks
+    // whether it was the domain's last node).
+    status: Publisher<ProcessStatus>,
+    estop: Subscriber<EStop>,
+    estop_pub: Option<Publisher<EStop>>,
+    rt: Runtime,
+    args: Args,
+    stop: StopFlag,
+    name: FixedName,
+    health: Health,
+    last_status_ns: Option<u64>,
+    state: ProcessState,
+}
+
+impl std::fmt::Debug for Process {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Process")
+            .field("rt", &self.rt)
+            .field("state", &self.state)
+            .finish()
+    }
+}
+
+impl Process {
+    /// Joins `args.domain` as `name` (cleaning up dead nodes first), installs SIGINT/SIGTERM
+    /// handlers, opens `status/<name>` and `system/estop`.
+    pub fn new(name: &str, args: &Args) -> Result<Self, RuntimeError> {
+        let rt = Runtime::new(&args.domain, name)?;
+        let stop = StopFlag::from_signals()?;
+        let names = rt.names().clone();
+        let status = rt.publisher::<ProcessStatus>(&names.status(name))?;
+        let estop = rt.subscriber::<EStop>(&names.system_estop(), InputKind::Sensor)?;
+        Ok(Self {
+            rt,
+            args: args.clone(),
+            stop,
+            name: FixedName::new(name),
+            status,
+            estop,
+            estop_pub: None,
+            health: Health::new(),
+            last_status_ns: None,
+            state: ProcessState::Starting,
+        })
+    }
+
+    /// The runtime: service names and port factories.
+    pub fn runtime(&self) -> &Runtime {
+        &self.rt
+    }
+
+    /// The arguments the process was started with.
+    pub fn args(&self) -> &Args {
+        &self.args
+    }
+
+    /// The stop flag (set by SIGINT/SIGTERM).
+    pub fn stop_flag(&self) -> &StopFlag {
+        &self.stop
+    }
+
+    /// The health record (latched SAFE, clamp count).
+    pub fn health(&mut self) -> &mut Health {
+        &mut self.health
+    }
+
+    /// Raises `system/estop`: every process of the domain latches SAFE, this one included.
+    pub fn raise_estop(&mut self, cause: EstopCause, now_ns: u64) -> Result<(), RuntimeError> {
+        if self.estop_pub.is_none() {
+            self.estop_pub = Some(
+                self.rt
+                    .publisher::<EStop>(&self.rt.names().system_estop())?,
+            );
+        }
+        let sample = EStop {
+            source: self.name,
+            cause: cause.code(),
+            ..Default::default()
+        };
+        if let Some(p) = self.estop_pub.as_mut() {
+            p.publish(now_ns, sample)?;
+        }
+        self.health.trip(SafeReason::Estop, NO_INPUT);
+        Ok(())
+    }
+
+    /// Runs `f` at `rate_hz` under the executor `--clock` selects, until `f` says
+    /// [`Flow::Stop`], a signal arrives, or (lockstep) the master goes away. Before each
+    /// cycle `system/estop` is checked; after it, status is published when 100 ms of the
+    /// run's clock have passed.
+    pub fn run<F>(&mut self, rate_hz: f64, mut f: F) -> Result<RunSummary, RuntimeError>
+    where
+        F: FnMut(&Tick, &mut Health) -> Result<Flow, RuntimeError>,
+    {
+        let period_ns = (1e9 / rate_hz).round() as u64;
+        if self.args.rt {
+            apply_rt(RtOptions {
+                priority: self.args.rt_priority,
+                cpu: self.args.cpu,
+            });
+        }
+        self.state = ProcessState::Running;
+        let summary = match self.args.clock {
+            ClockMode::Realtime => {
+                let mut ex = RealtimeExecutor::new(rate_hz, STATS_WINDOW);
+                let stop = self.stop.clone();
+                ex.run(&stop, |tick, stats| {
+                    let flow = self.cycle(tick, stats, period_ns, &mut f)?;
+                    Ok(flow)
+                })?;
+                let stats = ex.stats();
+                RunSummary {
+                    cycles: stats.cycles,
+                    overruns: stats.overruns,
+                    safe: self.health.safe_reason(),
+                }
+            }
+            ClockMode::Lockstep => {
+                let period_ticks = self.args.period_ticks(rate_hz)?;
+                let mut part =
+                    LockstepParticipant::new(&self.rt, period_ticks, self.args.lockstep_timeout())?;
+                let mut stats = CycleStats::new(STATS_WINDOW);
+                let stop = self.stop.clone();
+                let result = (|| {
+                    while let Some(clock) = part.next_tick(&stop)? {
+                        let tick = part.tick_of(&clock);
+                        let started = crate::clock::monotonic_ns();
+                        let flow = self.cycle(&tick, &mut stats, tick.dt_ns, &mut f)?;
+                        stats.compute.record(crate::clock::monotonic_ns() - started);
+                        stats.cycles += 1;
+                        part.ack(&clock)?;
+                        if flow == Flow::Stop {
+                            break;
+                        }
+                    }
+                    Ok::<_, RuntimeError>(())
+                })();
+                if let Err(e) = &result {
+                    self.health.trip(SafeReason::LockstepFault, NO_INPUT);
+                    tracing::error!(error = %e, "lockstep failed");
+                }
+                // Bye on every exit path, so the master does not wait for us.
+                let bye = part.bye();
+                result?;
+                bye?;
+                RunSummary {
+                    cycles: stats.cycles,
+                    overruns: 0,
+                    safe: self.health.safe_reason(),
+                }
+            }
+        };
+        self.state = ProcessState::Stopping;
+        let now = crate::clock::monotonic_ns();
+        self.publish_status(now, period_ns, &mut CycleStats::new(1), summary.cycles)?;
+        Ok(summary)
+    }
+
+    fn cycle<F>(
+        &mut self,
+        tick: &Tick,
+        stats: &mut CycleStats,
+        period_ns: u64,
+        f: &mut F,
+    ) -> Result<Flow, RuntimeError>
+    where
+        F: FnMut(&Tick, &mut Health) -> Result<Flow, RuntimeError>,
+    {
+        if self.estop.latest()?.is_some() {
+            self.health.trip(SafeReason::Estop, NO_INPUT);
+        }
+        let flow = f(tick, &mut self.health)?;
+        self.supervise(tick, stats, period_ns)?;
+        Ok(flow)
+    }
+
+    /// Publishes `status/<process>` if 100 ms of the run's clock passed since the last one
+    /// (the first cycle always publishes). Executors call this; a clock master calls it
+    /// itself once per tick.
+    pub fn supervise(
+        &mut self,
+        tick: &Tick,
+        stats: &mut CycleStats,
+        period_ns: u64,
+    ) -> Result<(), RuntimeError> {
+        if self.estop.latest()?.is_some() {
+            self.health.trip(SafeReason::Estop, NO_INPUT);
+        }
+        let due = self
+            .last_status_ns
+            .is_none_or(|last| tick.t_ns >= last + STATUS_PERIOD_NS);
+        if due {
+            self.last_status_ns = Some(tick.t_ns);
+            let cycles = stats.cycles;
+            self.publish_status(tick.t_ns, period_ns, stats, cycles)?;
+            stats.clear_windows();
+        }
+        Ok(())
+    }
+
+    fn publish_status(
+        &mut self,
+        now_ns: u64,
+        period_ns: u64,
+        stats: &mut CycleStats,
+        cycles: u64,
+    ) -> Result<(), RuntimeError> {
+        let (state, reason, input) = match self.health.safe_reason() {
+            Some((r, i)) if self.state == ProcessState::Running => (ProcessState::Safe, r, i),
+            Some((r, i)) => (self.state, r, i),
+            None => (self.state, SafeReason::None, NO_INPUT),
+        };
+        let p = stats.period.summary();
+        let l = stats.lateness.summary();
+        let c = stats.compute.summary();
+        let s = ProcessStatus {
+            process: self.name,
+            state: state.code(),
+            safe_reason: reason.code(),
+            safe_input: input,
+            clock_mode: ClockModeCode::from(self.args.clock).code(),
+            cycle_count: cycles,
+            nominal_period_ns: period_ns,
+            period_p50_ns: p.p50,
+            period_p99_ns: p.p99,
+            period_max_ns: p.max,
+            lateness_p50_ns: l.p50,
+            lateness_p99_ns: l.p99,
+            lateness_max_ns: l.max,
+            compute_p50_ns: c.p50,
+            compute_p99_ns: c.p99,
+            compute_max_ns: c.max,
+            overruns: stats.overruns,
+            clamp_count: self.health.clamp_count(),
+            stale_mask: self.health.stale_mask(),
+            ..Default::default()
+        };
+        self.status.publish(now_ns, s)?;
+        Ok(())
+    }
+}
