@@ -2,56 +2,96 @@
 //!
 //! [`FastTree`] takes the bodies of `handarm_model::Tree` (parents, joint origins, axes,
 //! link mass properties) and evaluates the same two quantities as `Tree::mass_matrix`
-//! (CRBA) and `Tree::rnea` with `qdd = 0` (the bias of (2.14)), but with plain 3-D vectors
-//! and 3x3 matrices instead of 6-D spatial algebra, and with the joint transforms computed
-//! once per configuration for both calls. Measured on this machine it is several times
-//! faster than the reference, which the plant's step budget (a few microseconds) needs; a
-//! test checks both agree to round-off at random states.
+//! (CRBA) and `Tree::rnea` with `qdd = 0` (the bias of (2.14)), but with everything in the
+//! tree's base frame: one pose pass per configuration (shared by both calls) gives each
+//! joint axis as a Plücker line `S_i = (s_i, o_i x s_i)` and each link's inertia about the
+//! base origin, so that
+//! * CRBA needs no frame changes: composite inertias are sums, and
+//!   `M_ij = S_j . (I^c_i S_i)` costs 11 flops per ancestor pair;
+//! * RNEA is the spatial recursion `V_i = V_p + S_i qd_i`, `A_i = A_p + V_i x S_i qd_i`
+//!   (`A_0 = (0, -g)`), `f_i = I_i A_i + V_i x* I_i V_i`, `tau_i = S_i . sum f`.
+//!
+//! It is several times faster than the reference (see `benches/plant.rs`), which the
+//! plant's step budget of a few microseconds needs; a test checks both agree to round-off.
 //!
 //! Conventions as in the model: body `i`'s frame is its joint frame turned by `q_i` about
 //! `axis_i`; its pose in the parent frame is `origin_i * Rot(axis_i, q_i)`.
 
-use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Unit, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
-use handarm_model::{RigidInertia, Tree};
+use handarm_model::Tree;
 
 use crate::dynamics::Dynamics;
 
 #[derive(Debug, Clone)]
 struct FastBody {
     parent: Option<usize>,
+    /// joint origin rotation and its products with the axis' cross matrix K:
+    /// `r0 Rot(axis, q) = r0 + sin q (r0 K) + (1 - cos q) (r0 K^2)` (Rodrigues)
     r0: Matrix3<f64>,
-    p: Vector3<f64>,
-    axis: Unit<Vector3<f64>>,
+    r0k: Matrix3<f64>,
+    r0k2: Matrix3<f64>,
+    p0: Vector3<f64>,
+    axis: Vector3<f64>,
     mass: f64,
     com: Vector3<f64>,
     inertia: Matrix3<f64>,
 }
 
-/// Per-body scratch values.
+/// Spatial inertia about the base origin, base axes: mass, first moment `m c`, rotational
+/// inertia about the origin.
 #[derive(Debug, Clone, Copy)]
-struct Scratch {
-    /// rotation body -> parent at the current q
-    r: Matrix3<f64>,
-    w: Vector3<f64>,
-    dw: Vector3<f64>,
-    a: Vector3<f64>,
-    f: Vector3<f64>,
-    n: Vector3<f64>,
-    composite: RigidInertia,
+struct Inertia0 {
+    m: f64,
+    h: Vector3<f64>,
+    i0: Matrix3<f64>,
 }
 
-/// Mass matrix and bias of a revolute-joint tree with 3-D vector algebra.
+impl Inertia0 {
+    fn zero() -> Self {
+        Self {
+            m: 0.0,
+            h: Vector3::zeros(),
+            i0: Matrix3::zeros(),
+        }
+    }
+    fn add(&mut self, o: &Self) {
+        self.m += o.m;
+        self.h += o.h;
+        self.i0 += o.i0;
+    }
+    /// Momentum `(I0 w + h x v, m v - h x w)` of the motion `(w, v)`.
+    fn apply(&self, w: &Vector3<f64>, v: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+        (self.i0 * w + self.h.cross(v), self.m * v - self.h.cross(w))
+    }
+}
+
+/// Per-body scratch values, base frame.
+#[derive(Debug, Clone, Copy)]
+struct Scratch {
+    rot: Matrix3<f64>,
+    o: Vector3<f64>,
+    /// Plücker axis: direction and moment `o x s`
+    s: Vector3<f64>,
+    so: Vector3<f64>,
+    body: Inertia0,
+    composite: Inertia0,
+    vw: Vector3<f64>,
+    vv: Vector3<f64>,
+    aw: Vector3<f64>,
+    av: Vector3<f64>,
+    fn_: Vector3<f64>,
+    ff: Vector3<f64>,
+}
+
+/// Mass matrix and bias of a revolute-joint tree in base-frame spatial algebra.
 #[derive(Debug, Clone)]
 pub struct FastTree {
     bodies: Vec<FastBody>,
     s: Vec<Scratch>,
-    /// configuration the rotations in `s` belong to
+    /// configuration the poses in `s` belong to
     q_cached: DVector<f64>,
     valid: bool,
-    /// potential energy needs body poses: use the reference tree (diagnostics only)
-    reference: Tree,
-    ws: handarm_model::TreeWorkspace,
 }
 
 impl FastTree {
@@ -60,42 +100,91 @@ impl FastTree {
         let bodies: Vec<FastBody> = tree
             .bodies()
             .iter()
-            .map(|b| FastBody {
-                parent: b.parent,
-                r0: *b.origin.rotation.to_rotation_matrix().matrix(),
-                p: b.origin.translation.vector,
-                axis: b.axis,
-                mass: b.inertia.mass,
-                com: b.inertia.com,
-                inertia: b.inertia.inertia,
+            .map(|b| {
+                let r0 = *b.origin.rotation.to_rotation_matrix().matrix();
+                let k = handarm_model::skew(&b.axis.into_inner());
+                FastBody {
+                    parent: b.parent,
+                    r0,
+                    r0k: r0 * k,
+                    r0k2: r0 * k * k,
+                    p0: b.origin.translation.vector,
+                    axis: b.axis.into_inner(),
+                    mass: b.inertia.mass,
+                    com: b.inertia.com,
+                    inertia: b.inertia.inertia,
+                }
             })
             .collect();
         let n = bodies.len();
+        let z = Vector3::zeros();
         let zero = Scratch {
-            r: Matrix3::identity(),
-            w: Vector3::zeros(),
-            dw: Vector3::zeros(),
-            a: Vector3::zeros(),
-            f: Vector3::zeros(),
-            n: Vector3::zeros(),
-            composite: RigidInertia::zero(),
+            rot: Matrix3::identity(),
+            o: z,
+            s: z,
+            so: z,
+            body: Inertia0::zero(),
+            composite: Inertia0::zero(),
+            vw: z,
+            vv: z,
+            aw: z,
+            av: z,
+            fn_: z,
+            ff: z,
         };
         Self {
             bodies,
             s: vec![zero; n],
             q_cached: DVector::zeros(n),
             valid: false,
-            ws: tree.workspace(),
-            reference: tree.clone(),
         }
     }
 
-    fn rotations(&mut self, q: &DVector<f64>) {
+    /// Pose of body `i` (rotation, origin) in the base frame at the last [`FastTree::update`].
+    pub fn frame(&self, i: usize) -> (Matrix3<f64>, Vector3<f64>) {
+        (self.s[i].rot, self.s[i].o)
+    }
+
+    /// Joint axis `i` in the base frame (direction, a point on it) at the last update.
+    pub fn axis(&self, i: usize) -> (Vector3<f64>, Vector3<f64>) {
+        (self.s[i].s, self.s[i].o)
+    }
+
+    /// Poses, Plücker axes and base-frame link inertias at `q` (cached: a second call with
+    /// the same `q` does nothing).
+    pub fn update(&mut self, q: &DVector<f64>) {
+        self.poses(q);
+    }
+
+    fn poses(&mut self, q: &DVector<f64>) {
         if self.valid && self.q_cached == *q {
             return;
         }
-        for (i, b) in self.bodies.iter().enumerate() {
-            self.s[i].r = b.r0 * Rotation3::from_axis_angle(&b.axis, q[i]).matrix();
+        for i in 0..self.bodies.len() {
+            let b = &self.bodies[i];
+            let (sn, cs) = q[i].sin_cos();
+            let local = b.r0 + b.r0k * sn + b.r0k2 * (1.0 - cs);
+            let (rot, o) = match b.parent {
+                Some(p) => {
+                    let sp = &self.s[p];
+                    (sp.rot * local, sp.o + sp.rot * b.p0)
+                }
+                None => (local, b.p0),
+            };
+            let s = rot * b.axis;
+            let c = o + rot * b.com;
+            let ic = rot * b.inertia * rot.transpose();
+            let i0 = ic + (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * b.mass;
+            let sc = &mut self.s[i];
+            sc.rot = rot;
+            sc.o = o;
+            sc.s = s;
+            sc.so = o.cross(&s);
+            sc.body = Inertia0 {
+                m: b.mass,
+                h: c * b.mass,
+                i0,
+            };
         }
         self.q_cached.copy_from(q);
         self.valid = true;
@@ -111,47 +200,30 @@ impl Dynamics for FastTree {
         self.bodies.iter().map(|b| b.parent).collect()
     }
 
+    /// Writes every entry of the tree pattern (the others are zero for a tree and left as
+    /// they are).
     fn mass_matrix(&mut self, q: &DVector<f64>, m: &mut DMatrix<f64>) {
-        self.rotations(q);
+        self.poses(q);
         let n = self.bodies.len();
         for i in 0..n {
-            let b = &self.bodies[i];
-            self.s[i].composite = RigidInertia {
-                mass: b.mass,
-                com: b.com,
-                inertia: b.inertia,
-            };
+            self.s[i].composite = self.s[i].body;
         }
-        // composite inertias, leaves first, each moved into its parent's frame
         for i in (0..n).rev() {
             if let Some(p) = self.bodies[i].parent {
-                let c = &self.s[i].composite;
-                let rc = self.s[i].r;
-                let moved = RigidInertia {
-                    mass: c.mass,
-                    com: rc * c.com + self.bodies[i].p,
-                    inertia: rc * c.inertia * rc.transpose(),
-                };
-                self.s[p].composite = self.s[p].composite.combined(&moved);
+                let c = self.s[i].composite;
+                self.s[p].composite.add(&c);
             }
         }
-        // every entry of the tree pattern is written; the others (zero for a tree) are left
         for i in 0..n {
-            let s = self.bodies[i].axis.into_inner();
-            let c = &self.s[i].composite;
-            // unit acceleration of joint i: the force and moment (about body i's origin) the
-            // composite body needs
-            let mut f = c.mass * s.cross(&c.com);
-            let mut nn = c.inertia * s + c.com.cross(&f);
-            // about the origin: I_c s + c x (m s x c) is the parallel-axis moment
-            m[(i, i)] = s.dot(&nn);
+            let si = &self.s[i];
+            // wrench (about the base origin) that a unit acceleration of joint i needs
+            let (nn, f) = si.composite.apply(&si.s, &si.so);
+            m[(i, i)] = si.s.dot(&nn) + si.so.dot(&f);
             let mut j = i;
             while let Some(p) = self.bodies[j].parent {
-                let r = self.s[j].r;
-                f = r * f;
-                nn = r * nn + self.bodies[j].p.cross(&f);
                 j = p;
-                let mij = self.bodies[j].axis.dot(&nn);
+                let sj = &self.s[j];
+                let mij = sj.s.dot(&nn) + sj.so.dot(&f);
                 m[(i, j)] = mij;
                 m[(j, i)] = mij;
             }
@@ -165,50 +237,55 @@ impl Dynamics for FastTree {
         gravity: &Vector3<f64>,
         h: &mut DVector<f64>,
     ) {
-        self.rotations(q);
+        self.poses(q);
         let n = self.bodies.len();
-        // forward: angular velocity, angular acceleration and the acceleration of each body
-        // origin (gravity as an upward base acceleration), body coordinates
         for i in 0..n {
-            let b = &self.bodies[i];
-            let s = b.axis.into_inner();
-            let rt = self.s[i].r.transpose();
-            let (wp, dwp, ap) = match b.parent {
-                Some(p) => (self.s[p].w, self.s[p].dw, self.s[p].a),
-                None => (Vector3::zeros(), Vector3::zeros(), -gravity),
+            let (pw, pv, paw, pav) = match self.bodies[i].parent {
+                Some(p) => {
+                    let sp = &self.s[p];
+                    (sp.vw, sp.vv, sp.aw, sp.av)
+                }
+                // gravity as an upward acceleration of the base
+                None => (
+                    Vector3::zeros(),
+                    Vector3::zeros(),
+                    Vector3::zeros(),
+                    -gravity,
+                ),
             };
-            // parent quantities at this body's origin, then rotated into this body
-            let a_o = ap + dwp.cross(&b.p) + wp.cross(&wp.cross(&b.p));
-            let wpi = rt * wp;
-            let w = wpi + s * qd[i];
-            let dw = rt * dwp + wpi.cross(&(s * qd[i]));
-            let a = rt * a_o;
-            // Newton-Euler of the link: force, and moment about its origin
-            let acom = a + dw.cross(&b.com) + w.cross(&w.cross(&b.com));
-            let f = b.mass * acom;
-            let nn = b.inertia * dw + w.cross(&(b.inertia * w)) + b.com.cross(&f);
+            let si = &self.s[i];
+            let (jw, jv) = (si.s * qd[i], si.so * qd[i]);
+            let (vw, vv) = (pw + jw, pv + jv);
+            // A = A_p + V x (S qd)
+            let aw = paw + vw.cross(&jw);
+            let av = pav + vw.cross(&jv) + vv.cross(&jw);
+            let (an, af) = si.body.apply(&aw, &av);
+            let (ln, lf) = si.body.apply(&vw, &vv);
+            // f = I A + V x* (I V)
+            let fnn = an + vw.cross(&ln) + vv.cross(&lf);
+            let ff = af + vw.cross(&lf);
             let sc = &mut self.s[i];
-            sc.w = w;
-            sc.dw = dw;
-            sc.a = a;
-            sc.f = f;
-            sc.n = nn;
+            sc.vw = vw;
+            sc.vv = vv;
+            sc.aw = aw;
+            sc.av = av;
+            sc.fn_ = fnn;
+            sc.ff = ff;
         }
-        // backward: accumulate into parents, project on the axes
         for i in (0..n).rev() {
-            h[i] = self.bodies[i].axis.dot(&self.s[i].n);
+            let si = &self.s[i];
+            h[i] = si.s.dot(&si.fn_) + si.so.dot(&si.ff);
             if let Some(p) = self.bodies[i].parent {
-                let r = self.s[i].r;
-                let fp = r * self.s[i].f;
-                let np = r * self.s[i].n + self.bodies[i].p.cross(&fp);
-                self.s[p].f += fp;
-                self.s[p].n += np;
+                let (fnn, ff) = (si.fn_, si.ff);
+                self.s[p].fn_ += fnn;
+                self.s[p].ff += ff;
             }
         }
     }
 
     fn potential_energy(&mut self, q: &DVector<f64>, gravity: &Vector3<f64>) -> f64 {
-        self.reference.potential_energy(q, gravity, &mut self.ws)
+        self.poses(q);
+        -self.s.iter().map(|s| gravity.dot(&s.body.h)).sum::<f64>()
     }
 }
 

@@ -25,6 +25,7 @@ use handarm_model::{Chain, HandArm, Tree, TreeWorkspace, skew};
 use crate::PlantError;
 use crate::contact::{TipContact, TipContactParams, TipState};
 use crate::dynamics::{Dynamics, JointParams, JointSpace};
+use crate::fast_tree::FastTree;
 use crate::finger::{FingerDrive, MotorParams, TendonParams};
 use crate::noise::{SplitMix64, measure};
 use crate::object::{Ground, RigidBox};
@@ -92,7 +93,7 @@ pub struct RobotParts {
     /// kinematics for the fingertips
     pub kinematics: Kinematics,
     /// joint-space dynamics of the 22-joint tree (gravity in the arm base frame)
-    pub dynamics: Box<dyn Dynamics + Send>,
+    pub dynamics: FastTree,
     /// tendon data per finger
     pub tendons: [TendonParams; 4],
     /// the finger motor model
@@ -161,7 +162,7 @@ pub struct Plant {
     gravity_base: Vector3<f64>,
     base: Isometry3<f64>,
     kin: Kinematics,
-    dynamics: Box<dyn Dynamics + Send>,
+    dynamics: FastTree,
     joints: JointSpace,
     servo: ArmServo,
     gravity_torque: DVector<f64>,
@@ -222,7 +223,7 @@ impl RobotParts {
                 tool: model.tool,
                 fingers: model.fingers.clone(),
             },
-            dynamics: Box::new(crate::fast_tree::FastTree::new(&model.dynamics)),
+            dynamics: FastTree::new(&model.dynamics),
             tendons,
             motor,
         }
@@ -317,7 +318,7 @@ impl Plant {
                 });
             }
         }
-        let joints = JointSpace::new(dynamics.as_ref(), &q0, params);
+        let joints = JointSpace::new(&dynamics, &q0, params);
         let drives = std::array::from_fn(|i| {
             let q = Vector4::from_column_slice(&q0[6 + 4 * i..10 + 4 * i]);
             FingerDrive::new(tendons[i].clone(), motor.clone(), &q, dt)
@@ -356,6 +357,14 @@ impl Plant {
             sensors: Default::default(),
             tip_positions: [Vector3::zeros(); 4],
         };
+        let mismatch = plant.kinematics_mismatch();
+        if mismatch > 1e-9 {
+            return Err(PlantError::Model {
+                what: format!(
+                    "kinematic chains and dynamics tree disagree by {mismatch:e} at the initial state"
+                ),
+            });
+        }
         plant.sample_sensors();
         Ok(plant)
     }
@@ -417,6 +426,50 @@ impl Plant {
         (p, j)
     }
 
+    /// Largest difference, at the current state, between the fingertip positions and
+    /// Jacobians computed from the tree's body poses (used every step) and from the model's
+    /// kinematic chains (arm, tool, finger): the two descriptions must be the same robot.
+    pub fn kinematics_mismatch(&mut self) -> f64 {
+        self.dynamics.update(&self.joints.q);
+        let (palm, ja, flange) = self.arm_kinematics();
+        let rb: Matrix3<f64> = *self.base.rotation.to_rotation_matrix().matrix();
+        let mut worst: f64 = 0.0;
+        for i in 0..4 {
+            let (pw, jw) = self.tip_jacobian(i, &palm, &ja, &flange);
+            let (pb, jb) = self.tip_from_tree(i);
+            let p = self.base * nalgebra::Point3::from(pb);
+            worst = worst.max((p.coords - pw).norm());
+            let mut jt = jb;
+            for c in 0..10 {
+                let lin = rb * jb.fixed_view::<3, 1>(0, c);
+                let ang = rb * jb.fixed_view::<3, 1>(3, c);
+                jt.fixed_view_mut::<3, 1>(0, c).copy_from(&lin);
+                jt.fixed_view_mut::<3, 1>(3, c).copy_from(&ang);
+            }
+            worst = worst.max((jt - jw).amax());
+        }
+        worst
+    }
+
+    /// Fingertip `i` from the tree's body poses (valid after `dynamics.update(q)`): position
+    /// in the base frame and the base-frame Jacobian (rows linear, angular) over the arm
+    /// joints (columns 0..6) and the finger's joints (6..10): column `j` is
+    /// `(s_j x (p - o_j), s_j)`, (2.114), (2.116).
+    fn tip_from_tree(&self, i: usize) -> (Vector3<f64>, SMatrix<f64, 6, 10>) {
+        let (r, o) = self.dynamics.frame(6 + 4 * i + 3);
+        let tip = self.kin.fingers[i].tip();
+        let p = o + r * tip.translation.vector;
+        let mut j = SMatrix::<f64, 6, 10>::zeros();
+        for c in 0..10 {
+            let joint = if c < 6 { c } else { 6 + 4 * i + (c - 6) };
+            let (s, oj) = self.dynamics.axis(joint);
+            j.fixed_view_mut::<3, 1>(0, c)
+                .copy_from(&s.cross(&(p - oj)));
+            j.fixed_view_mut::<3, 1>(3, c).copy_from(&s);
+        }
+        (p, j)
+    }
+
     /// Advances one integration step under `inputs`.
     pub fn step(&mut self, inputs: &PlantInputs) -> Result<(), PlantError> {
         let dt = self.dt;
@@ -447,11 +500,13 @@ impl Plant {
                 self.tau[6 + 4 * i + j] += t[j];
             }
         }
-        // 3.-4. fingertips
-        let (palm, ja, flange) = self.arm_kinematics();
+        // 3.-4. fingertips, from the tree's poses at this q (cached for the dynamics below)
+        self.dynamics.update(&self.joints.q);
+        let rb: Matrix3<f64> = *self.base.rotation.to_rotation_matrix().matrix();
         for i in 0..4 {
-            let (p, j) = self.tip_jacobian(i, &palm, &ja, &flange);
-            self.tip_positions[i] = p;
+            let (pb, j) = self.tip_from_tree(i);
+            let p = self.base * nalgebra::Point3::from(pb);
+            self.tip_positions[i] = p.coords;
             let mut qd = SVector::<f64, 10>::zeros();
             qd.fixed_rows_mut::<6>(0)
                 .copy_from_slice(&self.joints.qd.as_slice()[..6]);
@@ -459,13 +514,13 @@ impl Plant {
                 .copy_from_slice(&self.joints.qd.as_slice()[6 + 4 * i..10 + 4 * i]);
             let tw = j * qd;
             let tip = TipState {
-                p,
-                v: tw.fixed_rows::<3>(0).into(),
-                w: tw.fixed_rows::<3>(3).into(),
+                p: p.coords,
+                v: rb * tw.fixed_rows::<3>(0),
+                w: rb * tw.fixed_rows::<3>(3),
             };
             let f = self.tips[i].update(&self.tip_params, inputs.open[i], &mut self.object, &tip);
             if self.tips[i].engaged {
-                let m = j.fixed_view::<3, 10>(0, 0).transpose() * f; // (2.117)
+                let m = j.fixed_view::<3, 10>(0, 0).transpose() * (rb.transpose() * f); // (2.117)
                 for c in 0..6 {
                     self.tau[c] += m[c];
                 }
@@ -483,7 +538,7 @@ impl Plant {
         }
         // 7. tree and box
         self.joints.assemble(
-            self.dynamics.as_mut(),
+            &mut self.dynamics,
             &self.gravity_base,
             self.tau.as_slice(),
             dt,
@@ -639,7 +694,7 @@ impl Plant {
     /// and stop elastic energy, box kinetic and potential energy (fingertip contact springs
     /// are not included). Allocates (diagnostics and tests only).
     pub fn energy(&mut self) -> f64 {
-        let mut e = self.joints.kinetic_energy(self.dynamics.as_mut())
+        let mut e = self.joints.kinetic_energy(&mut self.dynamics)
             + self
                 .dynamics
                 .potential_energy(&self.joints.q, &self.gravity_base);

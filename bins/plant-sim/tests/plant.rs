@@ -320,6 +320,49 @@ fn scene_with(s: &Scene, seed: u64) -> Scene {
 }
 
 #[test]
+fn the_model_tree_and_the_fast_tree_integrate_alike() {
+    use handarm_plant::dynamics::{JointParams, JointSpace};
+    use handarm_plant::plant::TreeDynamics;
+    let mut reference = TreeDynamics::new(model().dynamics.clone());
+    let mut fast = FastTree::new(&model().dynamics);
+    let q0: Vec<f64> = (0..22).map(|i| 0.05 * i as f64 - 0.4).collect();
+    let mut a = JointSpace::new(&reference, &q0, vec![JointParams::free(); 22]);
+    let mut b = JointSpace::new(&fast, &q0, vec![JointParams::free(); 22]);
+    let g = nalgebra::Vector3::new(0.0, 0.0, -9.81);
+    // gravity only, 50 ms: long enough to move, short enough that the (chaotic) free
+    // fingers do not amplify round-off
+    let tau = [0.0; 22];
+    for _ in 0..500 {
+        a.assemble(&mut reference, &g, &tau, 1e-4);
+        a.integrate(1e-4).expect("spd");
+        b.assemble(&mut fast, &g, &tau, 1e-4);
+        b.integrate(1e-4).expect("spd");
+    }
+    assert!((&a.q - &b.q).amax() < 1e-9, "{}", (&a.q - &b.q).amax());
+    assert!(
+        (a.q[1] - q0[1]).abs() > 1e-4,
+        "the arm fell under gravity: {}",
+        a.q[1] - q0[1]
+    );
+}
+
+#[test]
+fn tree_and_chain_fingertip_kinematics_agree() {
+    let mut s = scene();
+    s.arm.base_position = [0.1, -0.2, 0.3];
+    s.arm.base_rpy = [0.1, -0.2, 0.7];
+    let mut p = Plant::new(model(), &s).expect("plant");
+    let mut rng = handarm_plant::noise::SplitMix64::new(11);
+    for _ in 0..50 {
+        for j in 0..22 {
+            p.joints_mut().q[j] = 3.0 * rng.next_f64() - 1.5;
+        }
+        let m = p.kinematics_mismatch();
+        assert!(m < 1e-9, "mismatch {m}");
+    }
+}
+
+#[test]
 fn the_10khz_step_resolves_the_stiffest_modes() {
     // tendon-loaded phalanges (M_f^-1 A^T K A) and tendon-loaded motors (B^T K B / J) with
     // the shipped numbers: the symplectic Euler step needs w dt < 2; keep it < 0.5
