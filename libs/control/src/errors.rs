@@ -2,7 +2,7 @@
 //! by the Versors Lemma (2.21)-(2.22) with the small-angle branch (2.56)-(2.58), and the
 //! rate of rho by (2.74) (the axis rate of (2.61)-(2.72) in closed form) and by (2.76).
 //!
-//! Conventions: every vector is projected on the base frame <0>; rho is the axis-angle
+//! Conventions: every vector is projected on the base frame `<0>`; rho is the axis-angle
 //! vector of the rotation `R R_a^T` that carries the goal attitude `R_a` onto the actual
 //! attitude `R`, with angle in [0, pi]. The global error is e = col(d, rho) (2.24),
 //! linear part first, like every twist in this crate.
@@ -59,7 +59,7 @@ pub struct RotationError {
 /// Rotation error by the Versors Lemma (2.22), branching on |sin theta| < eps (2.58).
 ///
 /// `r` is the actual attitude R (columns i_b, j_b, k_b), `r_a` the goal attitude R_a
-/// (columns i_a, j_a, k_a), both rotations from their frame to <0>. `eps` is the
+/// (columns i_a, j_a, k_a), both rotations from their frame to `<0>`. `eps` is the
 /// threshold of (2.58) (use [`DEFAULT_SIN_EPS`]).
 pub fn rotation_error(r: &Rotation3<f64>, r_a: &Rotation3<f64>, eps: f64) -> RotationError {
     let b = r.matrix();
@@ -134,7 +134,7 @@ pub fn rotation_error(r: &Rotation3<f64>, r_a: &Rotation3<f64>, eps: f64) -> Rot
 /// Time derivative of rho, base frame, rad/s.
 ///
 /// `w` is the angular velocity omega of the actual frame, `w_a` that of the goal
-/// (omega*), both in <0>. `err` must come from [`rotation_error`] on the same `r`, `r_a`.
+/// (omega*), both in `<0>`. `err` must come from [`rotation_error`] on the same `r`, `r_a`.
 ///
 /// - Regular and near-pi branches, (2.74): rho_dot = u_dot theta + u u^T (omega - omega*),
 ///   theta_dot = u^T (omega - omega*) (2.73). The axis rate u_dot is the solution of
@@ -180,7 +180,7 @@ pub fn rotation_error_rate(
 /// by the left pseudoinverse (2.72), `R_ba = R^T R_a`; then u_dot = R *u_dot + omega x u.
 ///
 /// The thesis writes `*u_dot + [omega x] u` in (2.64), leaving the projection R of
-/// `*u_dot` onto <0> implicit; it is explicit here. Ill-conditioned for small theta (see
+/// `*u_dot` onto `<0>` implicit; it is explicit here. Ill-conditioned for small theta (see
 /// [`rotation_error_rate`], which uses the equivalent closed form); kept as the reference
 /// the closed form is tested against. Returns None if theta = 0 (u undefined).
 pub fn axis_rate_by_2_72(
@@ -203,7 +203,7 @@ pub fn axis_rate_by_2_72(
 }
 
 /// Global pose error e = col(d, rho) (2.24) of `actual` with respect to `goal`, both poses
-/// of a frame in <0>; linear part first, m and rad.
+/// of a frame in `<0>`; linear part first, m and rad.
 pub fn pose_error(actual: &Isometry3<f64>, goal: &Isometry3<f64>, eps: f64) -> Vector6<f64> {
     let d = position_error(&actual.translation.vector, &goal.translation.vector);
     let rot = rotation_error(

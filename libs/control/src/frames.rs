@@ -33,7 +33,7 @@ impl<const H: usize> BodyJacobian<H> {
     }
 
     /// J_b(R) = R^(h) G R^(2)T (2.7): s_i = R sigma_i, with sigma_i the constant contact
-    /// points in the object frame <b>.
+    /// points in the object frame `<b>`.
     pub fn from_rotation(r: &Rotation3<f64>, sigma: &[Vector3<f64>; H]) -> Self {
         Self {
             s: std::array::from_fn(|i| r * sigma[i]),
@@ -112,8 +112,8 @@ impl<const H: usize> BodyJacobianRate<H> {
 }
 
 /// Velocity transfer S_pb between two frames on the same rigid link (4.26):
-/// `[I_3, [r x]; 0, I_3]` with r = O_b - O_p, so that the twist of <p> is S_pb times the
-/// twist of <b> (v_p = v_b + w x (O_p - O_b)). The same matrix with r = O_t - O_p is
+/// `[I_3, [r x]; 0, I_3]` with r = O_b - O_p, so that the twist of `<p>` is S_pb times the
+/// twist of `<b>` (v_p = v_b + w x (O_p - O_b)). The same matrix with r = O_t - O_p is
 /// S_tp of (4.56).
 pub fn velocity_transfer(r: &Vector3<f64>) -> Matrix6<f64> {
     let mut m = Matrix6::identity();
@@ -128,7 +128,7 @@ pub fn transfer_twist(r: &Vector3<f64>, twist: &Vector6<f64>) -> Vector6<f64> {
     crate::errors::stack(&(v + r.cross(&w)), &w)
 }
 
-/// Linear Jacobian at a point P from the full Jacobian of a frame <e> on the same link
+/// Linear Jacobian at a point P from the full Jacobian of a frame `<e>` on the same link
 /// (4.59): J_L = [I_3, [r x]] J_e with r = O_e - P.
 pub fn linear_jacobian_at<const N: usize>(
     j_e: &SMatrix<f64, 6, N>,

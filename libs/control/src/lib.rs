@@ -3,6 +3,13 @@
 //! No I/O and no allocation per cycle: the processes (`mlc-master`, `llc-arm`,
 //! `llc-finger`, `vllc-finger`) are thin shells around this crate.
 //!
+//! Conventions: poses are `nalgebra::Isometry3<f64>` (rotation from the frame to its
+//! parent); twists and pose errors are `Vector6` (linear, angular), linear first, in the
+//! base frame `<0>` unless a doc says otherwise (the hand laws work in the palm frame `<p>`).
+//! Gains and thresholds live in small `serde` config structs (TOML, unknown fields
+//! refused) with documented defaults. Functions whose input can be bad return
+//! [`ControlError`]; pure math is infallible.
+//!
 //! | module | thesis |
 //! |---|---|
 //! | [`errors`] | position error (2.20), rotation error by the Versors Lemma (2.22), (2.56)-(2.58), rho-dot (2.74), (2.76) |

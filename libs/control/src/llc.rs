@@ -1,9 +1,9 @@
 //! Low-level controllers (LLC): kinematic joint-velocity laws that make an end-effector
 //! track a Cartesian goal (4.33)-(4.59).
 //!
-//! - Arm, [`ArmLlc`]: palm <p> tracks the MLC goal frame <p'> with feed-forward twist,
+//! - Arm, [`ArmLlc`]: palm `<p>` tracks the MLC goal frame `<p'>` with feed-forward twist,
 //!   X_p = -gamma e_p'p + X_p' (4.33), (4.54); the palm sits at a tool offset tT_p on the
-//!   flange frame <t> (4.55), its Jacobian is S_tp J_t (4.56), and q_dot = J_p* X_p with the
+//!   flange frame `<t>` (4.55), its Jacobian is S_tp J_t (4.56), and q_dot = J_p* X_p with the
 //!   regularized pseudoinverse (4.53), (4.57), (4.43)-(4.52). Joint velocity limits scale
 //!   the whole vector, so the direction of motion is kept.
 //! - Finger, [`FingerLlc`]: linear part only, in the palm frame (4.58), with the linear
@@ -30,9 +30,9 @@ pub const FINGER_JOINTS: usize = 4;
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ToolOffset {
-    /// position of the palm origin in the flange frame <t>, m (default 0).
+    /// position of the palm origin in the flange frame `<t>`, m (default 0).
     pub translation: [f64; 3],
-    /// orientation of the palm in <t>, unit quaternion [x, y, z, w] (default identity).
+    /// orientation of the palm in `<t>`, unit quaternion [x, y, z, w] (default identity).
     pub rotation: [f64; 4],
 }
 
@@ -96,13 +96,16 @@ impl Default for ArmLlcConfig {
 /// Inputs of one arm LLC cycle: the kinematics at the measured joints and the goal.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArmLlcInput {
-    /// 0T_t(q_A), flange pose in the base frame <0>.
+    /// 0T_t(q_A), flange pose in the base frame `<0>`.
     pub flange: Isometry3<f64>,
-    /// 0J_t/0(q_A), geometric Jacobian of the flange frame, rows (v of O_t, w), in <0>.
+    /// 0J_t/0(q_A), geometric Jacobian of the flange frame, rows (v of O_t, w), in `<0>`.
     pub jacobian: Matrix6<f64>,
-    /// 0T_p', palm goal from the MLC (4.30).
+    /// 0T_p', palm goal from the MLC (4.30), at this LLC cycle's time. The MLC runs
+    /// slower: bring its newest sample (stamped t_s) forward with
+    /// `frames::integrate_pose(&goal, &goal_twist, t - t_s)` so the goal does not stand
+    /// still between MLC cycles.
     pub goal: Isometry3<f64>,
-    /// X_p', twist of the palm goal in <0>, (v, w), m/s and rad/s.
+    /// X_p', twist of the palm goal in `<0>`, (v, w), m/s and rad/s.
     pub goal_twist: Vector6<f64>,
 }
 
@@ -115,7 +118,7 @@ pub struct ArmLlcOutput {
     pub palm: Isometry3<f64>,
     /// 0J_p = S_tp 0J_t, palm Jacobian (4.56).
     pub palm_jacobian: Matrix6<f64>,
-    /// J_p q_dot, the palm twist the command produces, (v, w) in <0>.
+    /// J_p q_dot, the palm twist the command produces, (v, w) in `<0>`.
     pub palm_twist: Vector6<f64>,
     /// e_p'p = col(d, rho) of the palm with respect to p', m and rad.
     pub error: Vector6<f64>,
@@ -287,7 +290,7 @@ impl Default for FingerLlcConfig {
     }
 }
 
-/// Inputs of one finger LLC cycle, all in the palm frame <p>.
+/// Inputs of one finger LLC cycle, all in the palm frame `<p>`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FingerLlcInput {
     /// measured joint angles, rad, finger-local.

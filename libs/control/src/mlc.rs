@@ -218,14 +218,14 @@ impl MlcConfig {
 /// Inputs of one MLC cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MlcInput<const H: usize> {
-    /// 0T_p, palm pose in the base frame <0> (m, unit quaternion).
+    /// 0T_p, palm pose in the base frame `<0>` (m, unit quaternion).
     pub palm: Isometry3<f64>,
-    /// grasping fingertip (contact point) positions, palm frame <p>, m; same order as
+    /// grasping fingertip (contact point) positions, palm frame `<p>`, m; same order as
     /// the sigma_i of the grasp.
     pub tips: [Vector3<f64>; H],
-    /// 0T_a, object goal pose in <0>.
+    /// 0T_a, object goal pose in `<0>`.
     pub goal: Isometry3<f64>,
-    /// q_a_dot = (v_a, w_a), goal twist in <0>, m/s and rad/s.
+    /// q_a_dot = (v_a, w_a), goal twist in `<0>`, m/s and rad/s.
     pub goal_twist: Vector6<f64>,
     /// gains of this cycle (from a [`GainScheduler`]).
     pub gains: MlcGains,
@@ -238,7 +238,7 @@ pub struct MlcInput<const H: usize> {
 pub struct MlcOutput<const H: usize> {
     /// 0T_p', the arm's goal frame at this cycle (4.27), (4.30).
     pub palm_goal: Isometry3<f64>,
-    /// X_p' = S_pb q_b_A_dot, twist of p' in <0> (4.25), (4.30), m/s and rad/s.
+    /// X_p' = S_pb q_b_A_dot, twist of p' in `<0>` (4.25), (4.30), m/s and rad/s.
     pub palm_goal_twist: Vector6<f64>,
     /// x_hat_i = pT_b sigma_i, fingertip position refs, palm frame, m (4.11), (4.31).
     pub tip_ref: [Vector3<f64>; H],
@@ -246,11 +246,11 @@ pub struct MlcOutput<const H: usize> {
     pub tip_vel_ref: [Vector3<f64>; H],
     /// the mutual-distance keeping part of `tip_vel_ref` (4.9), palm frame, m/s.
     pub tip_vel_distance: [Vector3<f64>; H],
-    /// e = col(d, rho), object pose error in <0> (2.24), m and rad.
+    /// e = col(d, rho), object pose error in `<0>` (2.24), m and rad.
     pub error: Vector6<f64>,
     /// branch of the rotation error (2.58).
     pub rotation_branch: RotationBranch,
-    /// 0T_b, estimated object pose in <0>.
+    /// 0T_b, estimated object pose in `<0>`.
     pub object: Isometry3<f64>,
     /// pT_b, estimated object pose in the palm frame (4.23).
     pub object_in_palm: Isometry3<f64>,

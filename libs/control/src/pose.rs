@@ -1,6 +1,6 @@
 //! Object pose in the palm frame from the grasping fingertips.
 //!
-//! - Three fingertips, (4.12)-(4.23): an intermediate frame <b'> = {t, w, n} on the
+//! - Three fingertips, (4.12)-(4.23): an intermediate frame `<b'>` = {t, w, n} on the
 //!   triangle P1 P2 P3 is built both from the constant contact points sigma_i (object
 //!   frame) and from the measured fingertips (palm frame); the rotation is
 //!   pR_b = pR_b' (bR_b')^T (4.22) and the origin follows from (4.16)-(4.20).
@@ -32,15 +32,15 @@ pub enum PoseMethod {
 /// Minimum |v1 x v2| (m^2) of a fingertip triangle: below it the plane (4.14) is undefined.
 pub const MIN_TRIANGLE_CROSS: f64 = 1e-10;
 
-/// The constant grasp: contact points sigma_i on the object, object frame <b> (m), and what
+/// The constant grasp: contact points sigma_i on the object, object frame `<b>` (m), and what
 /// the estimate precomputes from them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GraspGeometry<const H: usize> {
-    /// sigma_i, contact point i in the object frame <b>, m.
+    /// sigma_i, contact point i in the object frame `<b>`, m.
     pub sigma: [Vector3<f64>; H],
     /// indices of the triple used by the three-point method.
     triple: [usize; 3],
-    /// bR_b' of (4.15): columns t, w, n of the triple in <b>.
+    /// bR_b' of (4.15): columns t, w, n of the triple in `<b>`.
     r_b_bp: Matrix3<f64>,
     /// coefficients a, b, k of (4.17)-(4.19).
     abk: Vector3<f64>,
