@@ -3,26 +3,27 @@
 //! written here as `M(q) qdd + h(q, qd) = tau`.
 //!
 //! Each step the mass matrix `M` (CRBA) and the bias `h = B_r qd + C_r` (RNEA with qdd = 0)
-//! come from a [`Dynamics`] implementation (the model crate's `Tree` in the plant, small
-//! closed-form systems in tests). `M` is factorized in place by the branch-induced sparse
+//! come from a [`Dynamics`] implementation (the model's tree evaluated by
+//! `fast_tree::FastTree` in the plant, `plant::TreeDynamics` for the model's own `Tree`,
+//! small closed-form systems in tests). `M` is factorized by the branch-induced sparse
 //! `L^T L` factorization of Featherstone ("Efficient factorization of the joint-space inertia
 //! matrix for branched kinematic trees", IJRR 2005): for a tree, `M[i][j] != 0` only if
 //! one joint is an ancestor of the other, so the factor has no fill-in and the 22-DOF
 //! hand-arm tree (an arm chain carrying four 4-joint finger chains) costs a fraction of a
-//! dense Cholesky. All storage is allocated once in [`JointSpace::new`].
+//! dense Cholesky ([`TreeFactor`], packed rows). All storage is allocated once in
+//! [`JointSpace::new`].
 //!
 //! ## Integrator
 //! Semi-implicit (symplectic) Euler: `qd' = qd + dt qdd(q, qd)`, then `q' = q + dt qd'`.
 //! It is first order but symplectic for separable systems, so with no damping the energy
 //! error oscillates, bounded, instead of drifting like explicit Euler; it needs one
-//! dynamics evaluation per step (RK4 would need four, and the budget is ~5 us a step).
+//! dynamics evaluation per step (RK4 would need four, and the budget is a few us a step).
 //! The dissipative parts are *linearly implicit*: joint viscous friction, the slope of the
 //! regularized Coulomb friction (steep: `c / v` is large for light phalanges) and the stop
 //! damping enter as `(M + dt D) dqd = dt (tau - h)`, unconditionally stable in them and
 //! diagonal, so the tree sparsity is kept. Conservative forces (tendons, stop springs,
 //! contacts) stay explicit so that the scheme stays symplectic: their stability bound
 //! `w dt < 2` is checked against the shipped numbers in the tests (all below 0.5).
-//! [`JointSpace::add_implicit`] lets a caller treat a further stiffness implicitly.
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
@@ -291,8 +292,7 @@ impl JointSpace {
     }
 
     /// First half of a step: `M` into the matrix, `tau - h` plus the implicit passive terms
-    /// into the right-hand side. The caller may then add its own torques and implicit
-    /// blocks through [`JointSpace::add_torque`] and [`JointSpace::add_implicit`].
+    /// into the right-hand side; `tau` holds every applied joint torque, N m.
     pub fn assemble<D: Dynamics + ?Sized>(
         &mut self,
         dyn_: &mut D,
@@ -308,24 +308,6 @@ impl JointSpace {
             self.rhs[i] = tau[i] + tp - self.rhs[i];
             self.m[(i, i)] += dt * d;
         }
-    }
-
-    /// Adds a generalized force to joint `i` (after [`JointSpace::assemble`]).
-    pub fn add_torque(&mut self, i: usize, tau: f64) {
-        self.rhs[i] += tau;
-    }
-
-    /// Adds the linearly implicit terms of a stiffness `k` and damping `d` between joints
-    /// `i` and `j` (one of them an ancestor of the other, or `i == j`): the matrix gets
-    /// `dt d + dt^2 k`, the right-hand side `-dt k qd_j` (the explicit force itself must be
-    /// added with [`JointSpace::add_torque`]).
-    pub fn add_implicit(&mut self, i: usize, j: usize, k: f64, d: f64, dt: f64) {
-        let a = dt * d + dt * dt * k;
-        self.m[(i, j)] += a;
-        if i != j {
-            self.m[(j, i)] += a;
-        }
-        self.rhs[i] -= dt * k * self.qd[j];
     }
 
     /// Second half of a step: solve for the velocity increment, then semi-implicit Euler.

@@ -22,9 +22,11 @@
 //! so any rotor inertia is stable; the tendon spring is explicit (symplectic Euler, with the
 //! joint side) and needs `w dt < 2` with `w^2 = max eig(B^T K B) / J`, which
 //! [`FingerDrive::motor_substeps`] checks: if a set of robot files made it fail, the motors are
-//! substepped with the joints frozen. On the joint side the tendon stiffness `A^T K A` of
-//! taut tendons is added to the finger's block of the mass matrix (linearly implicit, it
-//! fits the tree pattern: a finger is a chain), so light phalanges do not limit the step.
+//! substepped with the joints frozen. On the joint side the tendons are explicit too; the
+//! test `the_10khz_step_resolves_the_stiffest_modes` checks `w dt` of the tendon-loaded
+//! phalanges (generalized eigenvalues of `A^T K A` against the finger block of `M`) with
+//! the shipped numbers: 0.14 at 10 kHz with an engaged fingertip contact (0.014 for the
+//! motors), so nothing needs substepping.
 
 use nalgebra::{SMatrix, SVector, Vector4};
 
@@ -151,17 +153,6 @@ impl FingerDrive {
     pub fn joint_torques(&mut self, q: &Vector4<f64>) -> Vector4<f64> {
         self.tension = tensions(&self.tendons, q, &self.alpha);
         -(self.tendons.a.transpose() * self.tension)
-    }
-
-    /// Joint stiffness of the taut tendons, `A^T K_taut A` (4 x 4), N m/rad.
-    pub fn joint_stiffness(&self) -> nalgebra::Matrix4<f64> {
-        let mut k = SVector::<f64, 6>::zeros();
-        for i in 0..6 {
-            if self.tension[i] > 0.0 {
-                k[i] = self.tendons.stiffness[i];
-            }
-        }
-        self.tendons.a.transpose() * SMatrix::<f64, 6, 6>::from_diagonal(&k) * self.tendons.a
     }
 
     /// Advances the motors by `dt` under duties `u` with the joints at `q` (the tendon

@@ -364,8 +364,9 @@ fn tree_and_chain_fingertip_kinematics_agree() {
 
 #[test]
 fn the_10khz_step_resolves_the_stiffest_modes() {
-    // tendon-loaded phalanges (M_f^-1 A^T K A) and tendon-loaded motors (B^T K B / J) with
-    // the shipped numbers: the symplectic Euler step needs w dt < 2; keep it < 0.5
+    // phalanges loaded by the tendons and an engaged fingertip contact
+    // (M_f^-1 (A^T K A + k_c J^T J)) and tendon-loaded motors (B^T K B / J) with the shipped
+    // numbers: the symplectic Euler step needs w dt < 2; keep it < 0.5
     let s = scene();
     let dt = s.dt();
     let mut tree = FastTree::new(&model().dynamics);
@@ -380,9 +381,15 @@ fn the_10khz_step_resolves_the_stiffest_modes() {
     let p = Plant::new(model(), &s).expect("plant");
     for i in 0..4 {
         let d = p.drive(i);
+        let qf = SVector::<f64, 4>::from(s.hand.q0[i]);
+        let jl = model().fingers[i]
+            .jacobian(&qf)
+            .fixed_rows::<3>(0)
+            .into_owned();
         let k = d.tendons.a.transpose()
             * nalgebra::SMatrix::<f64, 6, 6>::from_diagonal(&d.tendons.stiffness)
-            * d.tendons.a;
+            * d.tendons.a
+            + jl.transpose() * jl * s.contact.fingertip_stiffness;
         let mf = m.view((6 + 4 * i, 6 + 4 * i), (4, 4)).into_owned();
         let mf = nalgebra::Matrix4::from_fn(|r, c| mf[(r, c)]);
         // generalized eigenvalues of (K, M_f) through the Cholesky factor of M_f
@@ -391,8 +398,44 @@ fn the_10khz_step_resolves_the_stiffest_modes() {
         let w2 = (li * k * li.transpose()).symmetric_eigenvalues().max();
         let w_joint = w2.sqrt();
         let w_motor = d.motor_frequency();
+        eprintln!(
+            "finger {i}: w_joint dt = {:.3}, w_motor dt = {:.4}",
+            w_joint * dt,
+            w_motor * dt
+        );
         assert!(w_joint * dt < 0.5, "finger {i}: joint mode {w_joint} rad/s");
         assert!(w_motor * dt < 0.5, "finger {i}: motor mode {w_motor} rad/s");
         assert_eq!(d.substeps, 1);
+    }
+}
+
+#[test]
+fn advance_to_and_tick_count_whole_steps() {
+    let mut p = Plant::new(model(), &scene()).expect("plant");
+    let inputs = PlantInputs::default();
+    p.tick(&inputs).expect("tick");
+    assert_eq!(p.steps(), 10, "1 kHz tick of a 10 kHz plant");
+    p.advance_to(0.0105, &inputs).expect("advance");
+    assert_eq!(p.steps(), 105);
+    p.advance_to(0.005, &inputs).expect("advance");
+    assert_eq!(p.steps(), 105, "the past is not replayed");
+    assert!((p.time() - 0.0105).abs() < 1e-15);
+}
+
+#[test]
+fn an_initial_posture_outside_the_joint_limits_is_refused() {
+    let mut s = scene();
+    s.arm.q0[2] = 1.2; // joint 3 upper limit is 0.785
+    match Plant::new(model(), &s) {
+        Err(handarm_plant::PlantError::SceneValue { field, .. }) => assert_eq!(field, "arm.q0[2]"),
+        other => panic!("expected a scene value error, got {other:?}"),
+    }
+    let mut s = scene();
+    s.hand.q0[1][0] = 0.5; // finger joint 1 limit is 0.35
+    match Plant::new(model(), &s) {
+        Err(handarm_plant::PlantError::SceneValue { field, .. }) => {
+            assert_eq!(field, "hand.q0[1][0]")
+        }
+        other => panic!("expected a scene value error, got {other:?}"),
     }
 }
