@@ -45,6 +45,18 @@ impl Default for ToolOffset {
     }
 }
 
+impl From<&Isometry3<f64>> for ToolOffset {
+    /// From tT_p as an isometry (e.g. the robot description's tool frame).
+    fn from(iso: &Isometry3<f64>) -> Self {
+        let t = iso.translation.vector;
+        let q = iso.rotation.coords; // [x, y, z, w]
+        Self {
+            translation: [t.x, t.y, t.z],
+            rotation: [q.x, q.y, q.z, q.w],
+        }
+    }
+}
+
 impl ToolOffset {
     /// tT_p as an isometry; errors on non-finite values or a far-from-unit quaternion.
     pub fn isometry(&self) -> Result<Isometry3<f64>, ControlError> {

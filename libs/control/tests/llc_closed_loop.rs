@@ -308,19 +308,16 @@ fn shipped_hand_arm() {
         );
     }
 
-    let t = ha.tool.translation.vector;
-    let r = ha.tool.rotation.coords; // [x, y, z, w]
     let config = ArmLlcConfig {
-        tool: ToolOffset {
-            translation: [t.x, t.y, t.z],
-            rotation: [r.x, r.y, r.z, r.w],
-        },
+        tool: ToolOffset::from(&ha.tool),
         ..ArmLlcConfig::default()
     };
     let qdot_max = SVector::<f64, 6>::from_fn(|i, _| ha.arm.limits()[i].velocity);
     let llc = ArmLlc::new(config, qdot_max).unwrap();
     let mut q = q_nominal();
     let goal_q = q + SVector::<f64, 6>::new(0.1, -0.1, 0.1, 0.2, -0.2, 0.3);
+    assert!((llc.tool().translation.vector - ha.tool.translation.vector).norm() < 1e-15);
+    assert!(llc.tool().rotation.angle_to(&ha.tool.rotation) < 1e-12);
     let goal = ha.arm.fk(&goal_q) * llc.tool();
     let mut v = Vec::new();
     for _ in 0..2500 {
