@@ -38,6 +38,15 @@ pub trait Dynamics {
     fn parents(&self) -> Vec<Option<usize>>;
     /// joint-space inertia matrix `M(q)` (full, symmetric), into `m` (dof x dof)
     fn mass_matrix(&mut self, q: &DVector<f64>, m: &mut DMatrix<f64>);
+    /// `M(q)` straight into the packed rows of a [`TreeFactor`] (see
+    /// [`TreeFactor::row_mut`]); by default through [`Dynamics::mass_matrix`] and a dense
+    /// scratch matrix kept in the factor.
+    fn mass_matrix_packed(&mut self, q: &DVector<f64>, m: &mut TreeFactor) {
+        let mut dense = std::mem::replace(&mut m.dense, DMatrix::zeros(0, 0));
+        self.mass_matrix(q, &mut dense);
+        m.load(&dense);
+        m.dense = dense;
+    }
     /// bias forces `h(q, qd) = C(q, qd) qd + g(q)` (RNEA with qdd = 0), gravity in the
     /// base frame of the tree, into `h` (dof)
     fn bias(
@@ -139,8 +148,10 @@ pub struct TreeFactor {
     start: Vec<usize>,
     /// ancestors of each joint, nearest first, concatenated (row k: `anc[start[k] - k..]`)
     anc: Vec<usize>,
-    /// packed rows: `[L_kk, L_k,anc_0, L_k,anc_1, ...]`
+    /// packed rows: `[L_kk, L_k,anc_0, L_k,anc_1, ...]` (or of `M` before factoring)
     vals: Vec<f64>,
+    /// dense scratch for [`Dynamics::mass_matrix_packed`]'s default
+    dense: DMatrix<f64>,
 }
 
 impl TreeFactor {
@@ -161,11 +172,20 @@ impl TreeFactor {
             len += 1 + d;
         }
         start.push(len);
+        let n = parents.len();
         Self {
             start,
             anc,
             vals: vec![0.0; len],
+            dense: DMatrix::zeros(n, n),
         }
+    }
+
+    /// Packed row `k` of the matrix: `[M_kk, M_k,parent(k), M_k,parent(parent(k)), ...]`,
+    /// nearest ancestor first (the order of walking up the tree).
+    pub fn row_mut(&mut self, k: usize) -> &mut [f64] {
+        let (a, b) = (self.start[k], self.start[k + 1]);
+        &mut self.vals[a..b]
     }
 
     fn row_len(&self, k: usize) -> usize {
@@ -178,8 +198,8 @@ impl TreeFactor {
         &self.anc[a0..a0 + self.row_len(k) - 1]
     }
 
-    /// Copies the tree pattern of the symmetric `m` (lower triangle) and factorizes it.
-    pub fn factor(&mut self, m: &DMatrix<f64>) -> Result<(), PlantError> {
+    /// Copies the tree pattern of the symmetric `m` (lower triangle) into the packed rows.
+    pub fn load(&mut self, m: &DMatrix<f64>) {
         let n = self.start.len() - 1;
         for k in 0..n {
             let s0 = self.start[k];
@@ -189,6 +209,17 @@ impl TreeFactor {
                 self.vals[s0 + 1 + t] = m[(k, self.anc[a0 + t])];
             }
         }
+    }
+
+    /// Copies the tree pattern of the symmetric `m` and factorizes it.
+    pub fn factor(&mut self, m: &DMatrix<f64>) -> Result<(), PlantError> {
+        self.load(m);
+        self.factor_in_place()
+    }
+
+    /// Factorizes the packed matrix in place (`M = L^T L`).
+    pub fn factor_in_place(&mut self) -> Result<(), PlantError> {
+        let n = self.start.len() - 1;
         for k in (0..n).rev() {
             let s0 = self.start[k];
             let len = self.row_len(k);
@@ -254,9 +285,7 @@ pub struct JointSpace {
     pub joints: Vec<JointParams>,
     /// parent array of the tree
     pub parents: Vec<Option<usize>>,
-    /// mass matrix (with the implicit terms added)
-    pub(crate) m: DMatrix<f64>,
-    /// its sparse factor
+    /// mass matrix (with the implicit terms added), packed, then its factor
     factor: TreeFactor,
     /// bias forces, then the right-hand side, then the velocity increment
     pub(crate) rhs: DVector<f64>,
@@ -284,7 +313,6 @@ impl JointSpace {
             qd: DVector::zeros(n),
             joints,
             parents,
-            m: DMatrix::zeros(n, n),
             factor,
             rhs: DVector::zeros(n),
             passive: vec![0.0; n],
@@ -300,19 +328,19 @@ impl JointSpace {
         tau: &[f64],
         dt: f64,
     ) {
-        dyn_.mass_matrix(&self.q, &mut self.m);
+        dyn_.mass_matrix_packed(&self.q, &mut self.factor);
         dyn_.bias(&self.q, &self.qd, gravity, &mut self.rhs);
         for i in 0..self.q.len() {
             let (tp, d) = self.joints[i].passive(self.q[i], self.qd[i]);
             self.passive[i] = tp;
             self.rhs[i] = tau[i] + tp - self.rhs[i];
-            self.m[(i, i)] += dt * d;
+            self.factor.row_mut(i)[0] += dt * d;
         }
     }
 
     /// Second half of a step: solve for the velocity increment, then semi-implicit Euler.
     pub fn integrate(&mut self, dt: f64) -> Result<(), PlantError> {
-        self.factor.factor(&self.m)?;
+        self.factor.factor_in_place()?;
         self.factor.solve(self.rhs.as_mut_slice());
         for i in 0..self.q.len() {
             self.qd[i] += dt * self.rhs[i];

@@ -21,7 +21,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 use handarm_model::Tree;
 
-use crate::dynamics::Dynamics;
+use crate::dynamics::{Dynamics, TreeFactor};
 
 #[derive(Debug, Clone)]
 struct FastBody {
@@ -156,6 +156,28 @@ impl FastTree {
         self.poses(q);
     }
 
+    /// Poses, then the composite inertias (leaves first: plain sums in the base frame).
+    fn composites(&mut self, q: &DVector<f64>) {
+        self.poses(q);
+        let n = self.bodies.len();
+        for i in 0..n {
+            self.s[i].composite = self.s[i].body;
+        }
+        for i in (0..n).rev() {
+            if let Some(p) = self.bodies[i].parent {
+                let c = self.s[i].composite;
+                self.s[p].composite.add(&c);
+            }
+        }
+    }
+
+    /// The wrench (about the base origin: moment, force) that a unit acceleration of joint
+    /// `i` needs from the composite body it moves; `M_ij = S_j . wrench`.
+    fn unit_wrench(&self, i: usize) -> (Vector3<f64>, Vector3<f64>) {
+        let si = &self.s[i];
+        si.composite.apply(&si.s, &si.so)
+    }
+
     fn poses(&mut self, q: &DVector<f64>) {
         if self.valid && self.q_cached == *q {
             return;
@@ -200,24 +222,12 @@ impl Dynamics for FastTree {
         self.bodies.iter().map(|b| b.parent).collect()
     }
 
-    /// Writes every entry of the tree pattern (the others are zero for a tree and left as
-    /// they are).
     fn mass_matrix(&mut self, q: &DVector<f64>, m: &mut DMatrix<f64>) {
-        self.poses(q);
-        let n = self.bodies.len();
-        for i in 0..n {
-            self.s[i].composite = self.s[i].body;
-        }
-        for i in (0..n).rev() {
-            if let Some(p) = self.bodies[i].parent {
-                let c = self.s[i].composite;
-                self.s[p].composite.add(&c);
-            }
-        }
-        for i in 0..n {
+        self.composites(q);
+        m.fill(0.0);
+        for i in 0..self.bodies.len() {
+            let (nn, f) = self.unit_wrench(i);
             let si = &self.s[i];
-            // wrench (about the base origin) that a unit acceleration of joint i needs
-            let (nn, f) = si.composite.apply(&si.s, &si.so);
             m[(i, i)] = si.s.dot(&nn) + si.so.dot(&f);
             let mut j = i;
             while let Some(p) = self.bodies[j].parent {
@@ -226,6 +236,23 @@ impl Dynamics for FastTree {
                 let mij = sj.s.dot(&nn) + sj.so.dot(&f);
                 m[(i, j)] = mij;
                 m[(j, i)] = mij;
+            }
+        }
+    }
+
+    fn mass_matrix_packed(&mut self, q: &DVector<f64>, m: &mut TreeFactor) {
+        self.composites(q);
+        for i in 0..self.bodies.len() {
+            let (nn, f) = self.unit_wrench(i);
+            let row = m.row_mut(i);
+            let si = &self.s[i];
+            row[0] = si.s.dot(&nn) + si.so.dot(&f);
+            // the walk up the tree visits the ancestors in the packed-row order
+            let mut j = i;
+            for x in &mut row[1..] {
+                j = self.bodies[j].parent.unwrap_or(j);
+                let sj = &self.s[j];
+                *x = sj.s.dot(&nn) + sj.so.dot(&f);
             }
         }
     }
