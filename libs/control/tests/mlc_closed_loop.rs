@@ -95,9 +95,9 @@ const ABS_TOL: f64 = 1e-6;
 proptest! {
     #![proptest_config(config(48, 0x5eed_0005))]
 
-    /// Fixed goal, any gains: |e(t)| <= |e(0)| exp(-(gamma_A + gamma_H) t).
+    /// Fixed goal, any gains, rotation errors up to 3.1 rad: |e(t)| <= |e(0)| exp(-(gamma_A + gamma_H) t).
     #[test]
-    fn error_decays_at_the_summed_rate(offset in vec3(0.05), ax in axis(), angle in 0.0..1.2f64,
+    fn error_decays_at_the_summed_rate(offset in vec3(0.05), ax in axis(), angle in 0.0..3.1f64,
                                        gamma_a in 0.0..2.0f64, gamma_h in 0.0..2.0f64) {
         prop_assume!(gamma_a + gamma_h > 0.3);
         let gains = MlcGains { gamma_h, gamma_a, gamma_d: 5.0 };
@@ -305,4 +305,50 @@ fn goal_integration_has_no_drift() {
     );
     let x_exact = p0.translation.vector + v * t;
     assert!((p.translation.vector - x_exact).norm() < 1e-9);
+}
+
+/// Three grasping fingertips (the three-point estimate (4.12)-(4.23) in the loop): the
+/// same exponential bound.
+#[test]
+fn three_fingertips_decay_at_the_summed_rate() {
+    let s4 = sigma();
+    let s3 = [s4[0], s4[1], s4[2]];
+    let mut mlc = Mlc::new(GraspGeometry::new(s3).unwrap(), MlcConfig::default()).unwrap();
+    let (mut palm, obj, _) = initial();
+    let mut tips: [Vector3<f64>; 3] = std::array::from_fn(|i| (obj * Point3::from(s3[i])).coords);
+    let goal = goal_from(
+        Vector3::new(0.02, -0.03, 0.01),
+        Vector3::new(0.6, 0.0, 0.8),
+        0.9,
+    );
+    let gains = MlcGains {
+        gamma_h: 0.7,
+        gamma_a: 1.1,
+        gamma_d: 5.0,
+    };
+    let gamma = gains.gamma_a + gains.gamma_h;
+    let mut e0 = None;
+    for k in 0..2000 {
+        let out = mlc
+            .step(&MlcInput {
+                palm,
+                tips,
+                goal,
+                goal_twist: Vector6::zeros(),
+                gains,
+                dt: DT,
+            })
+            .unwrap();
+        let e = out.error.norm();
+        let e0 = *e0.get_or_insert(e);
+        let bound = e0 * (-gamma * k as f64 * DT).exp();
+        assert!(
+            e <= bound * (1.0 + REL_TOL) + ABS_TOL,
+            "step {k}: {e} > {bound}"
+        );
+        palm = integrate_pose(&palm, &out.palm_goal_twist, DT);
+        for (ti, vi) in tips.iter_mut().zip(out.tip_vel_ref.iter()) {
+            *ti += vi * DT;
+        }
+    }
 }
