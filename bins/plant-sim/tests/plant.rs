@@ -439,3 +439,45 @@ fn an_initial_posture_outside_the_joint_limits_is_refused() {
         other => panic!("expected a scene value error, got {other:?}"),
     }
 }
+
+#[test]
+fn a_fingertip_dragged_over_a_box_on_the_table_slips() {
+    // the box rests on the table with the index fingertip 2 mm inside its top face; the
+    // arm then swings the hand sideways: the table holds the box (mu (m g + N) is larger
+    // than mu N at the fingertip), so the fingertip force leaves its cone and slips
+    let mut s = scene();
+    let p0 = Plant::new(model(), &s).expect("plant");
+    let tip = p0.tip_position(1);
+    s.table.height = tip[2] + 2e-3 - s.object.size[2];
+    s.object.position = [tip[0], tip[1], s.table.height + s.object.size[2] / 2.0];
+    s.support.position = [tip[0], tip[1] + 1.0, s.table.height + 0.02]; // out of the way
+    let mut p = Plant::new(model(), &s).expect("plant");
+    let a0 = alphas(&p);
+    let mut inputs = PlantInputs::default();
+    // the impact of a 2 mm press makes the compliant finger ring for ~50 ms (slips while
+    // it rings are counted too); 200 ms later it presses steadily
+    for _ in 0..200 {
+        hold(&p, &a0, &mut inputs.motor_cmd);
+        p.tick(&inputs).expect("tick");
+    }
+    // settled: the finger (tendon-compliant) presses inside the cone
+    let c = p.truth().contacts[1];
+    assert!(
+        c.active && c.margin > 0.0 && c.force[2] < -0.1,
+        "pressing inside the cone: {c:?}"
+    );
+    let slips0 = c.slips;
+    let x0 = p.object().x;
+    inputs.arm_qd_ref[0] = 0.3;
+    for _ in 0..100 {
+        hold(&p, &a0, &mut inputs.motor_cmd);
+        p.tick(&inputs).expect("tick");
+    }
+    let c = p.truth().contacts[1];
+    assert!(c.slips > slips0, "no slip counted: {c:?}");
+    assert!(
+        c.margin < 0.0 || c.slips > slips0 + 1,
+        "the drag keeps it slipping: {c:?}"
+    );
+    assert!((p.object().x - x0).norm() < 1e-3, "the table held the box");
+}
