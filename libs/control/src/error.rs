@@ -56,4 +56,12 @@ pub enum ControlError {
         /// which matrix
         what: &'static str,
     },
+    /// A pose's rotation quaternion is not of unit norm (corrupt or mis-scaled input).
+    #[error("rotation of {what} is not a unit quaternion (norm {norm})")]
+    NotUnitQuaternion {
+        /// which pose
+        what: &'static str,
+        /// its norm
+        norm: f64,
+    },
 }

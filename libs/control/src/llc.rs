@@ -217,8 +217,8 @@ impl ArmLlc {
     /// One cycle: q_dot = J_p* (-gamma e + X_p') (4.53)-(4.57), then scaled into the
     /// joint speed limits keeping its direction. Errors on non-finite input.
     pub fn step(&self, input: &ArmLlcInput) -> Result<ArmLlcOutput, ControlError> {
-        check_iso(&input.flange, "flange pose")?;
-        check_iso(&input.goal, "palm goal")?;
+        check_pose(&input.flange, "flange pose")?;
+        check_pose(&input.goal, "palm goal")?;
         if !input.goal_twist.iter().all(|x| x.is_finite()) {
             return Err(ControlError::NonFinite {
                 what: "palm goal twist",
@@ -251,14 +251,22 @@ impl ArmLlc {
     }
 }
 
-fn check_iso(p: &Isometry3<f64>, what: &'static str) -> Result<(), ControlError> {
-    if p.translation.vector.iter().all(|x| x.is_finite())
-        && p.rotation.coords.iter().all(|x| x.is_finite())
+/// Largest accepted deviation of a pose quaternion's norm from 1.
+pub const UNIT_QUATERNION_TOL: f64 = 1e-6;
+
+/// A pose is usable: finite, with a unit rotation quaternion (within
+/// [`UNIT_QUATERNION_TOL`]).
+pub fn check_pose(p: &Isometry3<f64>, what: &'static str) -> Result<(), ControlError> {
+    if !(p.translation.vector.iter().all(|x| x.is_finite())
+        && p.rotation.coords.iter().all(|x| x.is_finite()))
     {
-        Ok(())
-    } else {
-        Err(ControlError::NonFinite { what })
+        return Err(ControlError::NonFinite { what });
     }
+    let norm = p.rotation.coords.norm();
+    if (norm - 1.0).abs() > UNIT_QUATERNION_TOL {
+        return Err(ControlError::NotUnitQuaternion { what, norm });
+    }
+    Ok(())
 }
 
 /// Scale `qdot` by one factor so that |qdot_i| <= max_i for every i (direction kept).

@@ -27,6 +27,7 @@ use crate::errors::{
     DEFAULT_SIN_EPS, RotationBranch, position_error, rotation_error, split, stack,
 };
 use crate::frames::{BodyJacobian, integrate_pose, transfer_twist};
+use crate::llc::check_pose;
 use crate::pose::{GraspGeometry, PoseMethod};
 
 /// MLC gains, all 1/s.
@@ -264,11 +265,6 @@ pub struct Mlc<const H: usize> {
     palm_goal: Option<Isometry3<f64>>,
 }
 
-fn finite_iso(p: &Isometry3<f64>) -> bool {
-    p.translation.vector.iter().all(|x| x.is_finite())
-        && p.rotation.coords.iter().all(|x| x.is_finite())
-}
-
 impl<const H: usize> Mlc<H> {
     /// An MLC for the grasp `grasp`; p' is set from the palm at the first step (4.28).
     pub fn new(grasp: GraspGeometry<H>, config: MlcConfig) -> Result<Self, ControlError> {
@@ -304,14 +300,8 @@ impl<const H: usize> Mlc<H> {
     /// One MLC cycle (4.1)-(4.32). Errors on non-finite input, non-positive `dt`, bad
     /// gains or a degenerate fingertip set; the state is then unchanged.
     pub fn step(&mut self, input: &MlcInput<H>) -> Result<MlcOutput<H>, ControlError> {
-        if !finite_iso(&input.palm) {
-            return Err(ControlError::NonFinite { what: "palm pose" });
-        }
-        if !finite_iso(&input.goal) {
-            return Err(ControlError::NonFinite {
-                what: "object goal",
-            });
-        }
+        check_pose(&input.palm, "palm pose")?;
+        check_pose(&input.goal, "object goal")?;
         if !input.goal_twist.iter().all(|x| x.is_finite()) {
             return Err(ControlError::NonFinite { what: "goal twist" });
         }

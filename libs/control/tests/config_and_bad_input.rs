@@ -139,6 +139,16 @@ fn bad_input_is_an_error_not_a_nan() {
     bad.goal_twist[4] = f64::INFINITY;
     assert!(mlc.step(&bad).is_err());
     let mut bad = good;
+    bad.palm.rotation =
+        nalgebra::Unit::new_unchecked(nalgebra::Quaternion::new(0.5, 0.0, 0.0, 0.0));
+    assert!(matches!(
+        mlc.step(&bad),
+        Err(ControlError::NotUnitQuaternion {
+            what: "palm pose",
+            ..
+        })
+    ));
+    let mut bad = good;
     bad.dt = 0.0;
     assert!(mlc.step(&bad).is_err());
     let mut bad = good;
