@@ -152,6 +152,10 @@ pub struct TreeFactor {
     vals: Vec<f64>,
     /// dense scratch for [`Dynamics::mass_matrix_packed`]'s default
     dense: DMatrix<f64>,
+    /// update schedule of the factorization: for row k, `pairs[pair_start[k]..pair_start[k+1]]`
+    /// are `(start of row i, offset of L_ki in row k)` for each ancestor i of k
+    pairs: Vec<(u32, u32)>,
+    pair_start: Vec<usize>,
 }
 
 impl TreeFactor {
@@ -173,11 +177,23 @@ impl TreeFactor {
         }
         start.push(len);
         let n = parents.len();
+        let mut pairs = Vec::new();
+        let mut pair_start = Vec::with_capacity(n + 1);
+        for k in 0..n {
+            pair_start.push(pairs.len());
+            let a0 = start[k] - k;
+            for t in 0..(start[k + 1] - start[k] - 1) {
+                pairs.push((start[anc[a0 + t]] as u32, (1 + t) as u32));
+            }
+        }
+        pair_start.push(pairs.len());
         Self {
             start,
             anc,
             vals: vec![0.0; len],
             dense: DMatrix::zeros(n, n),
+            pairs,
+            pair_start,
         }
     }
 
@@ -235,14 +251,13 @@ impl TreeFactor {
             for v in &mut row_k[1..] {
                 *v *= inv;
             }
-            let a0 = s0 - k;
-            for t in 0..len - 1 {
-                let i = self.anc[a0 + t];
-                let lki = row_k[1 + t];
-                // row i = [L_ii, L_i,anc(i)...] matches row_k[1 + t..]
-                let si = self.start[i];
-                let row_i = &mut before[si..si + len - 1 - t];
-                for (x, y) in row_i.iter_mut().zip(&row_k[1 + t..]) {
+            for &(si, off) in &self.pairs[self.pair_start[k]..self.pair_start[k + 1]] {
+                // row i = [L_ii, L_i,anc(i)...] lines up with row_k[off..]
+                let src = &row_k[off as usize..];
+                let lki = src[0];
+                let si = si as usize;
+                let row_i = &mut before[si..si + src.len()];
+                for (x, y) in row_i.iter_mut().zip(src) {
                     *x -= lki * y;
                 }
             }
