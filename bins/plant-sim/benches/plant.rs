@@ -38,31 +38,30 @@ fn parts(c: &mut Criterion) {
     let g = Vector3::new(0.0, 0.0, -9.81);
     let mut m = DMatrix::zeros(22, 22);
     let mut h = DVector::zeros(22);
-    let mut k = 0.0;
-    c.bench_function("fast_tree_mass_matrix", |b| {
+    let parents = tree.parents();
+    let mut packed = TreeFactor::new(&parents);
+    let mut qq = q.clone();
+    let mut flip = 1e-9;
+    c.bench_function("fast_tree_poses_and_mass_matrix_packed", |b| {
         b.iter(|| {
-            // a new configuration each time, so no cached rotations
-            k += 1e-9;
-            let mut qq = q.clone();
-            qq[0] += k;
-            tree.mass_matrix(&qq, &mut m)
+            // a new configuration each time, so the cached poses are recomputed
+            flip = -flip;
+            qq[0] += flip;
+            tree.mass_matrix_packed(&qq, &mut packed)
         })
     });
-    c.bench_function("fast_tree_bias", |b| {
+    // poses cached from the call above: the RNEA part alone
+    c.bench_function("fast_tree_bias_cached_poses", |b| {
         b.iter(|| tree.bias(&q, &qd, &g, &mut h))
     });
     c.bench_function("model_tree_mass_matrix", |b| {
         b.iter(|| model.dynamics.mass_matrix(&q, &mut ws, &mut m))
     });
+    let zero = DVector::zeros(22);
     c.bench_function("model_tree_rnea", |b| {
-        b.iter(|| {
-            model
-                .dynamics
-                .rnea(&q, &qd, &DVector::zeros(22), &g, &mut ws, &mut h)
-        })
+        b.iter(|| model.dynamics.rnea(&q, &qd, &zero, &g, &mut ws, &mut h))
     });
     tree.mass_matrix(&q, &mut m);
-    let parents = tree.parents();
     let mut f = TreeFactor::new(&parents);
     let mut x = vec![1.0; 22];
     c.bench_function("tree_factor_solve_22", |b| {
