@@ -120,18 +120,18 @@ fn mlc_over_llcs_on_the_shipped_hand_arm() {
             worst_speed = worst_speed.max(arm.qdot[i].abs() / ha.arm.limits()[i].velocity);
         }
         // finger LLCs, palm frame
-        for f in 0..4 {
-            let (pose, j) = ha.fingers[f].fk_jacobian(&w.q_fingers[f]);
-            let fo = finger_llcs[f]
+        for (f, (llc, q)) in finger_llcs.iter().zip(w.q_fingers.iter_mut()).enumerate() {
+            let (pose, j) = ha.fingers[f].fk_jacobian(q);
+            let fo = llc
                 .step(&FingerLlcInput {
-                    q: w.q_fingers[f],
+                    q: *q,
                     jacobian: j.fixed_rows::<3>(0).into_owned(),
                     tip: pose.translation.vector,
                     tip_ref: out.tip_ref[f] + out.tip_vel_ref[f] * age,
                     tip_vel_ref: out.tip_vel_ref[f],
                 })
                 .unwrap();
-            w.q_fingers[f] += fo.qdot * DT_LLC;
+            *q += fo.qdot * DT_LLC;
         }
         w.q_arm += arm.qdot * DT_LLC;
         // grasp kept: mutual distances of the contact points
