@@ -10,11 +10,14 @@
 //!
 //! ## The motor command
 //! A motor command is a duty `u` in [-1, 1] (clamped; NaN counts as 0): the H-bridge
-//! voltage as a fraction of the nominal 4.8 V. The HS-81MG is modelled at its output shaft
-//! as a DC motor on its torque-speed line, `tau_m = tau_stall (u - alphadot / w0)`, where
-//! `tau_stall` and the no-load speed `w0` are the data-sheet values at 4.8 V, plus rotor
-//! inertia reflected through the gear (`J = J_rotor N^2`, added to the gear inertia), and
-//! viscous and regularized Coulomb friction (smooth sign, see `dynamics`). The VLLC's PID output is this duty.
+//! voltage as a fraction of the supply voltage of the robot files (`robots/handarm.toml`,
+//! `[motor]`). The HS-81MG is modelled at its output shaft as a DC motor on its torque-speed
+//! line, `tau_m = tau_stall (u - alphadot / w0)` (`MotorModel::torque` of the model crate),
+//! with `tau_stall` and the no-load speed `w0` at that supply voltage, plus the rotor inertia
+//! reflected through the gear (`J = J_rotor N^2 + J_gear`), and viscous and regularized
+//! Coulomb friction (smooth sign, see `dynamics`; regularization velocity 0.05 rad/s). A
+//! positive duty turns the motor towards positive `alpha`, which pays out a tendon with a
+//! positive `B` entry. The VLLC's PID output is this duty.
 //!
 //! ## Integration and stability
 //! The motor is `J alphaddot = tau_m + B^T f - b alphadot - c s(alphadot / v)`. Its

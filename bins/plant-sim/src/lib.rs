@@ -1,9 +1,17 @@
 //! The simulated hand-arm-object world (plant-sim), as a pure, deterministic library.
 //!
-//! Modules: [`dynamics`] (robot tree, (2.14), integrator), [`finger`] (motors and tendons,
-//! (4.60)-(4.65)), [`servo`] (the PUMA velocity servo), [`object`] (the box, (2.9), table and
-//! support), [`contact`] (fingertip contacts, (2.108)-(2.119)), [`scene`] (scene files),
-//! [`noise`] (seeded sensor noise).
+//! [`Plant::new`] builds the world from a robot description (`handarm_model::HandArm`) and a
+//! [`Scene`]; [`Plant::step`] advances one fixed step (10 kHz by default), [`Plant::tick`]
+//! and [`Plant::advance_to`] several, then sample the sensors; the readers
+//! ([`Plant::arm_state`], [`Plant::finger_sensors`], [`Plant::truth`],
+//! [`Plant::tendon_tensions`]) give what the process publishes. No I/O, no clock: the same
+//! scene and inputs give the same trajectory, bit for bit.
+//!
+//! Modules: [`plant`] (the assembly and the step), [`dynamics`] (robot tree (2.14), sparse
+//! factorization, integrator), [`fast_tree`] (mass matrix and bias of the model's tree),
+//! [`finger`] (motors and tendons, (4.60)-(4.65)), [`servo`] (the PUMA velocity servo),
+//! [`object`] (the box (2.9), table and support), [`contact`] (fingertip contacts,
+//! (2.108)-(2.119)), [`scene`] (scene files), [`noise`] (seeded sensor noise).
 
 // Index loops over joints, tendons and motors read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
