@@ -1,0 +1,399 @@
+//! `llc-arm`: the arm's low-level controller process (thesis Section 4.2, (4.33),
+//! (4.53)-(4.57)), a thin shell over [`handarm_control::llc::ArmLlc`].
+//!
+//! Reads `arm/joint_state` (sensor, from plant-sim) and `arm/palm_goal` (peer, from
+//! mlc-master: pose of p' in frame 0 and its twist); publishes `arm/joint_vel_ref` and
+//! `arm/palm_state` (palm pose in frame 0 and the twist J_p q_dot) at 500 Hz by default.
+//!
+//! - palm_state goes out from the first valid joint state on: mlc-master initialises p' from
+//!   it (4.28).
+//! - Before the first palm goal the arm holds (zero joint velocity).
+//! - SAFE (stale, missing after the start-up grace, NaN/Inf or out-of-range input, estop,
+//!   a failing law) is latched: zero joint velocity refs from then on; palm_state keeps
+//!   going out while the joint state is valid.
+//! - Commands are scaled into the URDF velocity limits (direction kept) and cut at the
+//!   position limits; every clamped command is counted (`Health::count_clamps`).
+//!
+//! Modules: [`config`] (the `--config` TOML), [`law`] (the pure cycle, unit-tested in a
+//! kinematic loop), [`LlcArm`] (ports + the cycle the runtime calls), [`run`] (what `main`
+//! does).
+
+pub mod config;
+mod error;
+mod input;
+pub mod law;
+
+use std::path::PathBuf;
+
+use handarm_model::HandArm;
+use handarm_msgs::{ArmJointState, ArmJointVelRef, Header, PalmGoal, PalmState, Pose, Twist};
+use handarm_runtime::{
+    Args, Flow, Health, Input, InputKind, Process, Publisher, RunSummary, Runtime, RuntimeError,
+    Tick,
+};
+
+pub use config::{Config, Safety};
+pub use error::LlcArmError;
+pub use input::StartupInput;
+pub use law::{ArmCore, ArmInputs, ArmOutputs, JOINT_STATE, PALM_GOAL, guard_position_limits};
+
+/// Process name: `status/llc-arm`, lockstep participant `llc-arm`.
+pub const PROCESS_NAME: &str = "llc-arm";
+/// Default cycle rate, Hz (DESIGN.md).
+pub const DEFAULT_RATE_HZ: f64 = 500.0;
+
+/// The command line of `llc-arm`.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(
+    name = "llc-arm",
+    about = "Arm low-level controller (thesis (4.53)-(4.57))"
+)]
+pub struct Cli {
+    /// The shared runtime arguments (`--domain`, `--clock`, `--rate`, ...).
+    #[command(flatten)]
+    pub rt: Args,
+    /// Robot URDF (arm chain, tool offset, limits).
+    #[arg(long, default_value_os_t = handarm_model::shipped_urdf())]
+    pub robot_urdf: PathBuf,
+    /// Tendon/motor TOML beside the URDF (names the chain end links).
+    #[arg(long, default_value_os_t = handarm_model::shipped_toml())]
+    pub robot_tendons: PathBuf,
+    /// Gains and safety thresholds (TOML, see `config/default.toml`); defaults if absent.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+/// llc-arm's ports and law: [`LlcArm::cycle`] is the function the runtime runs.
+#[derive(Debug)]
+pub struct LlcArm {
+    core: ArmCore,
+    joints: StartupInput<ArmJointState>,
+    goal: StartupInput<PalmGoal>,
+    vel_ref: Publisher<ArmJointVelRef>,
+    palm_state: Publisher<PalmState>,
+    last: Option<ArmOutputs>,
+}
+
+impl LlcArm {
+    /// Opens the ports on `rt` with the freshness bounds and start-up grace of `safety`.
+    pub fn new(rt: &Runtime, core: ArmCore, safety: &Safety) -> Result<Self, RuntimeError> {
+        let names = rt.names();
+        let ms = 1_000_000;
+        let grace = safety.startup_grace_ms * ms;
+        let js = rt.subscriber::<ArmJointState>(&names.arm_joint_state(), InputKind::Sensor)?;
+        let goal = rt.subscriber::<PalmGoal>(&names.arm_palm_goal(), InputKind::Peer)?;
+        Ok(Self {
+            core,
+            joints: StartupInput::new(
+                Input::new(js, JOINT_STATE, safety.joint_state_max_age_ms * ms),
+                JOINT_STATE,
+                grace,
+            ),
+            goal: StartupInput::new(
+                Input::new(goal, PALM_GOAL, safety.palm_goal_max_age_ms * ms)
+                    .with_range(goal_in_range),
+                PALM_GOAL,
+                grace,
+            ),
+            vel_ref: rt.publisher::<ArmJointVelRef>(&names.arm_joint_vel_ref())?,
+            palm_state: rt.publisher::<PalmState>(&names.arm_palm_state())?,
+            last: None,
+        })
+    }
+
+    /// One cycle: read the guarded inputs, run the law, publish `arm/joint_vel_ref` (always:
+    /// zero when holding or SAFE) and `arm/palm_state` (when the joint state is valid).
+    pub fn cycle(&mut self, tick: &Tick, health: &mut Health) -> Result<Flow, RuntimeError> {
+        let inputs = ArmInputs {
+            joints: self.joints.read(tick, health)?,
+            goal: self.goal.read(tick, health)?,
+        };
+        let out = self.core.step(&inputs, tick.dt_s(), health);
+        if out.clamped {
+            health.count_clamps(1);
+        }
+        self.vel_ref
+            .publish_at(tick, ArmJointVelRef::new(Header::default(), &out.vel_ref))?;
+        if let Some((pose, twist)) = &out.palm {
+            self.palm_state.publish_at(
+                tick,
+                PalmState {
+                    header: Header::default(),
+                    pose: Pose::from(pose),
+                    twist: Twist::from(twist),
+                },
+            )?;
+        }
+        self.last = Some(out);
+        Ok(Flow::Continue)
+    }
+
+    /// The outputs of the last cycle.
+    pub fn last(&self) -> Option<&ArmOutputs> {
+        self.last.as_ref()
+    }
+
+    /// The law and model part.
+    pub fn core(&self) -> &ArmCore {
+        &self.core
+    }
+}
+
+/// Range check of a palm goal: a usable orientation quaternion (norm within 10 % of 1).
+pub fn goal_in_range(g: &PalmGoal) -> bool {
+    let n = g.pose.orientation.iter().map(|x| x * x).sum::<f64>().sqrt();
+    (0.9..=1.1).contains(&n)
+}
+
+/// What `main` does: load config and robot, join the domain, run until SIGINT/SIGTERM (or
+/// the lockstep master leaves).
+pub fn run(cli: &Cli) -> Result<RunSummary, LlcArmError> {
+    handarm_runtime::init_tracing(cli.rt.log_format)?;
+    let config = Config::load(cli.config.as_deref())?;
+    let model = HandArm::load(&cli.robot_urdf, &cli.robot_tendons)?;
+    let core = ArmCore::new(&model, &config)?;
+    let mut process = Process::new(PROCESS_NAME, &cli.rt)?;
+    let mut llc = LlcArm::new(process.runtime(), core, &config.safety)?;
+    let rate = cli.rt.rate_or(DEFAULT_RATE_HZ);
+    tracing::info!(rate_hz = rate, clock = ?cli.rt.clock, domain = %cli.rt.domain, "llc-arm running");
+    let summary = process.run(rate, |tick, health| llc.cycle(tick, health))?;
+    tracing::info!(cycles = summary.cycles, safe = ?summary.safe, "llc-arm stopped");
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    //! The cycle through real ports, in one process: the test publishes the inputs with
+    //! chosen stamps, calls [`LlcArm::cycle`] with hand-made ticks and reads the outputs.
+    use super::*;
+    use handarm_msgs::codes::SafeReason;
+    use handarm_runtime::{ClockMode, Subscriber};
+    use nalgebra::{Isometry3, Translation3, Vector3, Vector6};
+    use std::sync::atomic::{AtomicU32, Ordering};
+
+    const MS: u64 = 1_000_000;
+
+    fn unique_domain(test: &str) -> String {
+        static N: AtomicU32 = AtomicU32::new(0);
+        format!(
+            "t{}-{}-arm{test}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::Relaxed)
+        )
+    }
+
+    fn tick(k: u64, t_ns: u64) -> Tick {
+        Tick {
+            k,
+            t_ns,
+            dt_ns: 2 * MS,
+            mode: ClockMode::Realtime,
+        }
+    }
+
+    struct Rig {
+        llc: LlcArm,
+        health: Health,
+        js: Publisher<ArmJointState>,
+        goal: Publisher<PalmGoal>,
+        cmd: Subscriber<ArmJointVelRef>,
+        palm: Subscriber<PalmState>,
+        // last: the runtime goes after the ports
+        _rt: Runtime,
+    }
+
+    impl Rig {
+        fn new(test: &str) -> Self {
+            let rt = Runtime::new(&unique_domain(test), "test").unwrap();
+            let core = ArmCore::new(&HandArm::load_shipped().unwrap(), &Config::default()).unwrap();
+            let llc = LlcArm::new(&rt, core, &Safety::default()).unwrap();
+            let n = rt.names().clone();
+            Self {
+                llc,
+                health: Health::new(),
+                js: rt.publisher(&n.arm_joint_state()).unwrap(),
+                goal: rt.publisher(&n.arm_palm_goal()).unwrap(),
+                cmd: rt
+                    .subscriber(&n.arm_joint_vel_ref(), InputKind::Sensor)
+                    .unwrap(),
+                palm: rt
+                    .subscriber(&n.arm_palm_state(), InputKind::Sensor)
+                    .unwrap(),
+                _rt: rt,
+            }
+        }
+
+        fn cycle(&mut self, t: &Tick) -> (ArmJointVelRef, Option<PalmState>) {
+            let before = self.palm.received();
+            assert_eq!(self.llc.cycle(t, &mut self.health).unwrap(), Flow::Continue);
+            let cmd = *self.cmd.latest().unwrap().expect("a command every cycle");
+            assert_eq!(
+                cmd.header.stamp_ns, t.t_ns,
+                "outputs carry the tick's stamp"
+            );
+            let palm = self.palm.latest().unwrap().copied();
+            let fresh = self.palm.received() > before;
+            (cmd, palm.filter(|_| fresh))
+        }
+    }
+
+    fn q0() -> Vector6<f64> {
+        Vector6::new(0.3, 0.8, -1.2, 0.5, 0.9, 0.2)
+    }
+
+    fn js(q: &Vector6<f64>) -> ArmJointState {
+        ArmJointState::new(Header::default(), q, &Vector6::zeros())
+    }
+
+    fn goal_near(palm: &PalmState) -> PalmGoal {
+        let p = Isometry3::from(&palm.pose);
+        let g = Isometry3::from_parts(
+            Translation3::from(p.translation.vector + Vector3::new(0.0, 0.0, 0.02)),
+            p.rotation,
+        );
+        PalmGoal {
+            header: Header::default(),
+            pose: Pose::from(&g),
+            twist: Twist::default(),
+        }
+    }
+
+    #[test]
+    fn holds_until_the_first_goal_then_tracks() {
+        let mut r = Rig::new("hold");
+        // nothing yet: zero command, no palm state, not SAFE (start-up grace)
+        let (cmd, palm) = r.cycle(&tick(0, 100 * MS));
+        assert_eq!(cmd.q_dot_ref, [0.0; 6]);
+        assert!(palm.is_none());
+        // first joint state: palm state out, still holding
+        r.js.publish(101 * MS, js(&q0())).unwrap();
+        let (cmd, palm) = r.cycle(&tick(1, 102 * MS));
+        assert_eq!(cmd.q_dot_ref, [0.0; 6]);
+        let palm = palm.expect("palm_state from the first joint state on");
+        assert!(!r.health.is_safe());
+        // a goal 2 cm above: the command moves the palm up
+        r.goal.publish(103 * MS, goal_near(&palm)).unwrap();
+        r.js.publish(103 * MS, js(&q0())).unwrap();
+        let (cmd, _) = r.cycle(&tick(2, 104 * MS));
+        let qd = cmd.q_dot_ref_vec();
+        let (_, j_p) = r.llc.core().palm_kinematics(&q0());
+        let v = j_p * qd;
+        assert!(
+            v[2] > 0.05 && v[2] < 0.2,
+            "palm moves up at ~gamma * 2 cm/s: {v}"
+        );
+        assert!(v.fixed_rows::<2>(0).norm() < 1e-3 * v[2].abs() + 1e-9);
+        assert!(!r.health.is_safe());
+    }
+
+    #[test]
+    fn nan_in_joint_state_latches_safe_and_zero_output() {
+        let mut r = Rig::new("nan");
+        r.js.publish(MS, js(&q0())).unwrap();
+        let (_, palm) = r.cycle(&tick(0, 2 * MS));
+        r.goal.publish(3 * MS, goal_near(&palm.unwrap())).unwrap();
+        r.js.publish(3 * MS, js(&q0())).unwrap();
+        let (cmd, _) = r.cycle(&tick(1, 4 * MS));
+        assert!(
+            cmd.q_dot_ref_vec().norm() > 1e-3,
+            "tracking before the fault"
+        );
+        let mut bad = js(&q0());
+        bad.q[3] = f64::NAN;
+        r.js.publish(5 * MS, bad).unwrap();
+        let (cmd, palm) = r.cycle(&tick(2, 6 * MS));
+        assert_eq!(
+            r.health.safe_reason(),
+            Some((SafeReason::NonFinite, JOINT_STATE))
+        );
+        assert_eq!(cmd.q_dot_ref, [0.0; 6]);
+        assert!(palm.is_none(), "no palm state from an invalid joint state");
+        // latched: valid inputs again, still zero
+        r.js.publish(7 * MS, js(&q0())).unwrap();
+        let (cmd, palm) = r.cycle(&tick(3, 8 * MS));
+        assert_eq!(cmd.q_dot_ref, [0.0; 6]);
+        assert!(palm.is_some());
+        assert!(r.health.is_safe());
+    }
+
+    #[test]
+    fn stale_goal_latches_safe() {
+        let mut r = Rig::new("stale");
+        r.js.publish(MS, js(&q0())).unwrap();
+        let (_, palm) = r.cycle(&tick(0, 2 * MS));
+        r.goal.publish(2 * MS, goal_near(&palm.unwrap())).unwrap();
+        let bound = Safety::default().palm_goal_max_age_ms * MS;
+        let mut k = 1;
+        let mut t = 4 * MS;
+        // joint state keeps coming, the goal does not
+        while t <= 2 * MS + bound {
+            r.js.publish(t - MS, js(&q0())).unwrap();
+            let (cmd, _) = r.cycle(&tick(k, t));
+            assert!(!r.health.is_safe(), "SAFE at {t} ns, before the bound");
+            assert!(cmd.q_dot_ref_vec().norm() > 0.0);
+            k += 1;
+            t += 2 * MS;
+        }
+        r.js.publish(t - MS, js(&q0())).unwrap();
+        let (cmd, palm) = r.cycle(&tick(k, t));
+        assert_eq!(
+            r.health.safe_reason(),
+            Some((SafeReason::StaleInput, PALM_GOAL))
+        );
+        assert_eq!(cmd.q_dot_ref, [0.0; 6]);
+        assert!(palm.is_some(), "palm state keeps going out");
+    }
+
+    #[test]
+    fn stale_joint_state_latches_safe() {
+        let mut r = Rig::new("stalejs");
+        r.js.publish(MS, js(&q0())).unwrap();
+        r.cycle(&tick(0, 2 * MS));
+        let bound = Safety::default().joint_state_max_age_ms * MS;
+        r.cycle(&tick(1, MS + bound));
+        assert!(!r.health.is_safe(), "at the bound is still fresh");
+        let (cmd, palm) = r.cycle(&tick(2, MS + bound + 1));
+        assert_eq!(
+            r.health.safe_reason(),
+            Some((SafeReason::StaleInput, JOINT_STATE))
+        );
+        assert_eq!(cmd.q_dot_ref, [0.0; 6]);
+        assert!(palm.is_none());
+    }
+
+    #[test]
+    fn missing_inputs_trip_after_the_grace_only() {
+        let mut r = Rig::new("missing");
+        let grace = Safety::default().startup_grace_ms * MS;
+        r.cycle(&tick(0, 10 * MS));
+        r.js.publish(20 * MS, js(&q0())).unwrap();
+        r.cycle(&tick(1, 20 * MS));
+        // joint state fresh all along, the goal never comes
+        r.js.publish(10 * MS + grace, js(&q0())).unwrap();
+        r.cycle(&tick(2, 10 * MS + grace));
+        assert!(!r.health.is_safe(), "within the grace");
+        r.js.publish(12 * MS + grace, js(&q0())).unwrap();
+        r.cycle(&tick(3, 12 * MS + grace));
+        assert_eq!(
+            r.health.safe_reason(),
+            Some((SafeReason::MissingInput, PALM_GOAL))
+        );
+    }
+
+    #[test]
+    fn a_goal_with_a_broken_quaternion_is_out_of_range() {
+        let mut r = Rig::new("quat");
+        r.js.publish(MS, js(&q0())).unwrap();
+        let (_, palm) = r.cycle(&tick(0, 2 * MS));
+        let mut g = goal_near(&palm.unwrap());
+        g.pose.orientation = [0.0; 4];
+        r.goal.publish(3 * MS, g).unwrap();
+        r.js.publish(3 * MS, js(&q0())).unwrap();
+        let (cmd, _) = r.cycle(&tick(1, 4 * MS));
+        assert_eq!(
+            r.health.safe_reason(),
+            Some((SafeReason::OutOfRange, PALM_GOAL))
+        );
+        assert_eq!(cmd.q_dot_ref, [0.0; 6]);
+    }
+}

@@ -1,0 +1,212 @@
+//! The pure part of one llc-finger cycle: validated inputs in, the command and the
+//! fingertip state out. No ports, no clock: the unit tests drive it in a kinematic loop.
+//!
+//! Per cycle: the contact point x_i,H of finger i in the palm frame and its linear Jacobian
+//! J_L (4.59) from the finger chain (palm -> contact point); with a ref,
+//! q_dot = J_L* (x_hat_dot + gamma (x_hat - x)) + P (-k grad H) (4.58), the second term the
+//! joint-limit task in the null space of J_L; scaled into the URDF velocity limits with its
+//! direction kept ([`scale_into_limits`]); then any component that would carry a joint past
+//! its position limit within one period is cut. Before the first ref, and in SAFE, the
+//! command is zero (the finger holds).
+
+use handarm_control::llc::{
+    FINGER_JOINTS, FingerLlc, FingerLlcInput, FingerLlcOutput, scale_into_limits,
+};
+use handarm_model::{Chain, HandArm, JointLimit};
+use handarm_msgs::codes::SafeReason;
+use handarm_msgs::{FingerJointState, FingertipRef};
+use handarm_runtime::Health;
+use nalgebra::{SMatrix, SVector, Vector3};
+
+use crate::{Config, LlcFingerError};
+
+/// Input index of `finger/<i>/joint_state` (bit 0 of `stale_mask`, `safe_input` 0).
+pub const JOINT_STATE: u32 = 0;
+/// Input index of `finger/<i>/tip_ref` (bit 1 of `stale_mask`, `safe_input` 1).
+pub const TIP_REF: u32 = 1;
+
+/// Joint vector of one finger.
+pub type FingerVector = SVector<f64, FINGER_JOINTS>;
+
+/// The inputs of one cycle, as the guarded ports delivered them (`None`: missing, stale or
+/// invalid this cycle).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FingerInputs {
+    /// `finger/<i>/joint_state`.
+    pub joints: Option<FingerJointState>,
+    /// `finger/<i>/tip_ref`.
+    pub tip_ref: Option<FingertipRef>,
+}
+
+/// What one cycle publishes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FingerOutputs {
+    /// `finger/<i>/joint_vel_ref`: q_dot_ref, rad/s, within the velocity limits; zero in
+    /// SAFE and before the first ref.
+    pub vel_ref: FingerVector,
+    /// `finger/<i>/tip_state`: contact-point position, m, palm frame; `None` without a
+    /// valid joint state.
+    pub tip: Option<Vector3<f64>>,
+    /// The law's full output when it ran this cycle (before limit scaling).
+    pub law: Option<FingerLlcOutput>,
+    /// Whether the command was clamped (velocity scaling or position cut).
+    pub clamped: bool,
+}
+
+impl FingerOutputs {
+    fn hold(tip: Option<Vector3<f64>>) -> Self {
+        Self {
+            vel_ref: FingerVector::zeros(),
+            tip,
+            law: None,
+            clamped: false,
+        }
+    }
+}
+
+/// The LLC of finger i on the robot description's finger chain and limits.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FingerCore {
+    finger: usize,
+    law: FingerLlc,
+    /// palm frame -> contact point of finger i
+    chain: Chain<FINGER_JOINTS>,
+    qdot_max: FingerVector,
+    /// allowed excess of a measured angle over its limit, rad
+    range_margin: f64,
+}
+
+impl FingerCore {
+    /// The LLC of finger `finger` of `model` (chain, position and velocity limits) with the
+    /// gains of `config`.
+    pub fn new(model: &HandArm, finger: usize, config: &Config) -> Result<Self, LlcFingerError> {
+        let chain = model
+            .fingers
+            .get(finger)
+            .ok_or(LlcFingerError::Finger {
+                finger,
+                fingers: model.fingers.len(),
+            })?
+            .clone();
+        let lim = chain.limits();
+        let q_min = FingerVector::from_fn(|i, _| lim[i].lower);
+        let q_max = FingerVector::from_fn(|i, _| lim[i].upper);
+        let qdot_max = FingerVector::from_fn(|i, _| lim[i].velocity);
+        if qdot_max.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+            return Err(LlcFingerError::Control(
+                handarm_control::ControlError::InvalidConfig {
+                    field: "finger velocity limits",
+                    reason: "must be finite and > 0",
+                },
+            ));
+        }
+        Ok(Self {
+            finger,
+            law: FingerLlc::new(config.law(), q_min, q_max)?,
+            chain,
+            qdot_max,
+            range_margin: config.safety.joint_range_margin_mrad as f64 * 1e-3,
+        })
+    }
+
+    /// The finger index i.
+    pub fn finger(&self) -> usize {
+        self.finger
+    }
+
+    /// The finger law.
+    pub fn law(&self) -> &FingerLlc {
+        &self.law
+    }
+
+    /// The joint limits of the finger chain.
+    pub fn limits(&self) -> &[JointLimit; FINGER_JOINTS] {
+        self.chain.limits()
+    }
+
+    /// Contact point x_i,H (palm frame, m) and its linear Jacobian J_L (4.59) at `q`.
+    pub fn tip_kinematics(
+        &self,
+        q: &FingerVector,
+    ) -> (Vector3<f64>, SMatrix<f64, 3, FINGER_JOINTS>) {
+        let (pose, j) = self.chain.fk_jacobian(q);
+        (pose.translation.vector, j.fixed_rows::<3>(0).into_owned())
+    }
+
+    /// Whether every measured angle is within its limit widened by the range margin.
+    pub fn in_range(&self, q: &FingerVector) -> bool {
+        let m = self.range_margin;
+        self.chain
+            .limits()
+            .iter()
+            .zip(q.iter())
+            .all(|(l, &qi)| qi >= l.lower - m && qi <= l.upper + m)
+    }
+
+    /// One cycle with period `dt_s`. Latches SAFE in `health` on an out-of-range joint
+    /// state, a sample of another finger, or a failing law; in SAFE the command is zero.
+    pub fn step(&self, inputs: &FingerInputs, dt_s: f64, health: &mut Health) -> FingerOutputs {
+        let Some(js) = inputs.joints else {
+            return FingerOutputs::hold(None);
+        };
+        let q = js.q_vec();
+        if js.finger as usize != self.finger || !self.in_range(&q) {
+            health.trip(SafeReason::OutOfRange, JOINT_STATE);
+            return FingerOutputs::hold(None);
+        }
+        let (tip, jacobian) = self.tip_kinematics(&q);
+        let r = match inputs.tip_ref {
+            Some(r) if r.finger as usize != self.finger => {
+                health.trip(SafeReason::OutOfRange, TIP_REF);
+                return FingerOutputs::hold(Some(tip));
+            }
+            Some(r) if !health.is_safe() => r,
+            _ => return FingerOutputs::hold(Some(tip)),
+        };
+        let out = match self.law.step(&FingerLlcInput {
+            q,
+            jacobian,
+            tip,
+            tip_ref: r.position_vec(),
+            tip_vel_ref: r.velocity_vec(),
+        }) {
+            Ok(out) => out,
+            Err(e) => {
+                tracing::error!(error = %e, finger = self.finger, "finger law failed");
+                health.trip(SafeReason::Internal, handarm_runtime::NO_INPUT);
+                return FingerOutputs::hold(Some(tip));
+            }
+        };
+        let (mut qdot, scale) = scale_into_limits(&out.qdot, &self.qdot_max);
+        let cuts = guard_position_limits(&mut qdot, &q, self.chain.limits(), dt_s);
+        FingerOutputs {
+            vel_ref: qdot,
+            tip: Some(tip),
+            law: Some(out),
+            clamped: scale < 1.0 || cuts > 0,
+        }
+    }
+}
+
+/// Cuts every component of `qdot` that would carry joint i past its position limit within
+/// one period `dt_s`, to reach the limit exactly; a joint already past its limit may only
+/// stay or move back (never pushed back faster than commanded). Returns how many components
+/// were cut. Cutting only shrinks components, so velocity limits stay satisfied.
+pub fn guard_position_limits<const N: usize>(
+    qdot: &mut SVector<f64, N>,
+    q: &SVector<f64, N>,
+    limits: &[JointLimit; N],
+    dt_s: f64,
+) -> usize {
+    let mut cuts = 0;
+    for i in 0..N {
+        let hi = ((limits[i].upper - q[i]) / dt_s).max(0.0);
+        let lo = ((limits[i].lower - q[i]) / dt_s).min(0.0);
+        let v = qdot[i].clamp(lo, hi);
+        if v != qdot[i] {
+            qdot[i] = v;
+            cuts += 1;
+        }
+    }
+    cuts
+}
