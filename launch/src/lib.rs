@@ -5,6 +5,9 @@
 //! - [`supervisor`]: starts the children, prefixes their log lines with their names and
 //!   keeps a log file per child, stops everything in order on Ctrl-C, and on a child's
 //!   death raises estop, stops the rest and names the child and its exit status.
+//! - [`monitor`]: the launcher on the bus: estop, progress from `task/state`, loop
+//!   statistics from `status/<name>`.
+//! - [`summary`]: merges the processes' end-of-run files into `summary.json`, prints it.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -13,9 +16,12 @@ use std::sync::atomic::AtomicBool;
 use clap::Parser;
 
 pub mod config;
+pub mod monitor;
+pub mod summary;
 pub mod supervisor;
 
 pub use config::{ClockMode, LaunchFile, ProcessSpec};
+pub use monitor::Monitor;
 pub use supervisor::{NoHooks, RunHooks, RunOptions, RunOutcome, Supervisor};
 
 /// Everything that can go wrong in a launch.
@@ -72,6 +78,29 @@ pub enum LaunchError {
         process: String,
         /// its exit status in words
         status: String,
+    },
+    /// The process whose exit ends the run exited with a failure (e.g. a task phase timed
+    /// out: its own log and summary say which numbers missed).
+    #[error("process {process:?} failed: {status}")]
+    EndedWithFailure {
+        /// the child
+        process: String,
+        /// its exit status in words
+        status: String,
+    },
+    /// Joining the run's domain or opening a port failed.
+    #[error("bus: {what}")]
+    Bus {
+        /// the runtime's error, in words
+        what: String,
+    },
+    /// A process's summary file is unreadable.
+    #[error("summary file {}: {what}", path.display())]
+    Summary {
+        /// the file
+        path: PathBuf,
+        /// what is wrong
+        what: String,
     },
     /// The run did not end within the launch file's timeout.
     #[error("run timed out after {seconds} s")]
@@ -156,11 +185,34 @@ pub fn lib_main(cli: Cli) -> Result<RunOutcome, LaunchError> {
         run_dir: run_dir.clone(),
         echo: !cli.quiet,
     };
+    let names: Vec<String> = launch.processes.iter().map(|p| p.name.clone()).collect();
+    let mut monitor = Monitor::new(&opts.domain, &names, opts.echo)?;
     let mut sup = Supervisor::start(&launch, &opts)?;
     eprintln!(
-        "handarm-launch: started {} processes, logs in {}",
+        "handarm-launch: started {} processes ({} clock, domain {}), logs in {}",
         sup.pids().len(),
+        launch.run.clock.as_arg(),
+        opts.domain,
         run_dir.display()
     );
-    sup.run(&stop, &mut NoHooks)
+    let result = sup.run(&stop, &mut monitor);
+    drop(sup);
+    monitor.update();
+    let outcome = match &result {
+        Ok(RunOutcome::Completed) => "completed".to_owned(),
+        Ok(RunOutcome::Interrupted) => "interrupted".to_owned(),
+        Err(e) => format!("failed: {e}"),
+    };
+    let doc = summary::collect(&run_dir, launch.run.clock.as_arg(), &outcome)?;
+    let loops = monitor.loop_stats();
+    summary::write(&run_dir, &doc, &loops)?;
+    print!("{}", summary::render(&doc, &loops, monitor.wall_s()));
+    for (name, reason) in monitor.safe_processes() {
+        eprintln!("handarm-launch: {name} ended in SAFE ({reason})");
+    }
+    eprintln!(
+        "handarm-launch: summary in {}",
+        run_dir.join("summary.json").display()
+    );
+    result
 }

@@ -274,13 +274,20 @@ impl Supervisor {
                     self.stop_all();
                     return Ok(RunOutcome::Completed);
                 }
-                let name = c.name.clone();
+                let (name, ends_run) = (c.name.clone(), c.ends_run);
                 let status = describe_status(st);
-                hooks.raise_estop(&format!("{name} died ({status})"));
+                hooks.raise_estop(&format!("{name} exited ({status})"));
                 self.stop_all();
-                return Err(LaunchError::ChildDied {
-                    process: name,
-                    status,
+                return Err(if ends_run {
+                    LaunchError::EndedWithFailure {
+                        process: name,
+                        status,
+                    }
+                } else {
+                    LaunchError::ChildDied {
+                        process: name,
+                        status,
+                    }
                 });
             }
             if started.elapsed() > self.timeout {

@@ -36,9 +36,15 @@ fn launch_file(dir: &Path, procs: &[(&str, &str, bool)]) -> PathBuf {
     p
 }
 
+/// Every test runs in its own iceoryx2 domain, named after its folder.
+fn domain(dir: &Path) -> String {
+    dir.file_name().unwrap().to_string_lossy().into_owned()
+}
+
 fn launch(dir: &Path, file: &Path) -> Output {
     Command::new(LAUNCHER)
         .arg(file)
+        .args(["--domain", &domain(dir)])
         .arg("--run-dir")
         .arg(dir.join("run"))
         .output()
@@ -143,6 +149,7 @@ fn sigint_stops_everything_in_order() {
     );
     let child = Command::new(LAUNCHER)
         .arg(&file)
+        .args(["--domain", &domain(&d.0)])
         .arg("--run-dir")
         .arg(d.0.join("run"))
         .arg("--quiet")
@@ -209,4 +216,27 @@ fn a_malformed_launch_file_fails_naming_the_line() {
         err.contains("bad.toml") && err.contains("sometimes"),
         "stderr: {err}"
     );
+}
+
+#[test]
+fn a_run_leaves_nothing_in_dev_shm() {
+    let d = TempDir::new("shm");
+    let file = launch_file(&d.0, &[("main", "sleep 0.2", true)]);
+    let out = launch(&d.0, &file);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let tag = domain(&d.0);
+    let left: Vec<String> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(&tag))
+        .collect();
+    assert!(left.is_empty(), "left in /dev/shm: {left:?}");
+    // The launcher wrote the summary files even though no process wrote its part.
+    let summary = std::fs::read_to_string(d.0.join("run/summary.json")).unwrap();
+    assert!(summary.contains("\"outcome\": \"completed\""), "{summary}");
 }
