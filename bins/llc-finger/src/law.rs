@@ -210,3 +210,211 @@ pub fn guard_position_limits<const N: usize>(
     }
     cuts
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use handarm_msgs::Header;
+
+    const DT: f64 = 2e-3;
+    /// The index finger.
+    const I: usize = 1;
+
+    fn model() -> HandArm {
+        HandArm::load_shipped().unwrap()
+    }
+
+    fn q0() -> FingerVector {
+        FingerVector::new(0.05, 0.2, 0.3, 0.2)
+    }
+
+    fn joints(finger: usize, q: &FingerVector) -> FingerJointState {
+        FingerJointState::new(Header::default(), finger as u32, q, &FingerVector::zeros())
+    }
+
+    fn tip_ref(finger: usize, x: &Vector3<f64>) -> FingertipRef {
+        FingertipRef::new(Header::default(), finger as u32, x, &Vector3::zeros())
+    }
+
+    /// The kinematic loop on the shipped index finger, toward a reachable contact point.
+    #[test]
+    fn tracking_a_static_ref_converges() {
+        let m = model();
+        let core = FingerCore::new(&m, I, &Config::default()).unwrap();
+        let (x0, _) = core.tip_kinematics(&q0());
+        let (target, _) = core.tip_kinematics(&(q0() + FingerVector::new(0.1, 0.2, 0.15, 0.1)));
+        assert!(
+            (target - x0).norm() > 5e-3,
+            "the ref is away from the start"
+        );
+        let mut q = q0();
+        let mut h = Health::new();
+        let mut v_last = f64::INFINITY;
+        for _ in 0..1500 {
+            let out = core.step(
+                &FingerInputs {
+                    joints: Some(joints(I, &q)),
+                    tip_ref: Some(tip_ref(I, &target)),
+                },
+                DT,
+                &mut h,
+            );
+            let law = out.law.expect("the law runs with a ref");
+            assert!(law.lyapunov <= v_last * (1.0 + 1e-9) + 1e-18, "V rose");
+            v_last = law.lyapunov;
+            q += out.vel_ref * DT;
+        }
+        assert!(!h.is_safe());
+        let (x, _) = core.tip_kinematics(&q);
+        assert!(
+            (x - target).norm() < 1e-6,
+            "tip error {} m",
+            (x - target).norm()
+        );
+        // the tip state is the chain's contact point in the palm frame
+        let out = core.step(
+            &FingerInputs {
+                joints: Some(joints(I, &q)),
+                tip_ref: None,
+            },
+            DT,
+            &mut h,
+        );
+        let expected = m.fingers[I].fk(&q).translation.vector;
+        assert!((out.tip.unwrap() - expected).norm() < 1e-15);
+        assert_eq!(out.vel_ref, FingerVector::zeros(), "no ref: hold");
+    }
+
+    /// At the ref, the command is the null-space task alone: it moves the joints toward
+    /// mid-range and does not move the tip.
+    #[test]
+    fn null_space_task_moves_joints_not_the_tip() {
+        let m = model();
+        let core = FingerCore::new(&m, I, &Config::default()).unwrap();
+        let q = FingerVector::new(0.3, 0.7, -0.6, 0.6); // near the limits
+        let (x, j) = core.tip_kinematics(&q);
+        let out = core.step(
+            &FingerInputs {
+                joints: Some(joints(I, &q)),
+                tip_ref: Some(tip_ref(I, &x)),
+            },
+            DT,
+            &mut Health::new(),
+        );
+        assert!(
+            out.vel_ref.norm() > 1e-2,
+            "the limit task acts: {}",
+            out.vel_ref
+        );
+        assert!(
+            (j * out.vel_ref).norm() < 1e-9,
+            "the tip moves: {}",
+            j * out.vel_ref
+        );
+        let (h0, grad) = core.law().limit_cost(&q);
+        assert!(grad.dot(&out.vel_ref) < 0.0, "H = {h0} must decrease");
+    }
+
+    /// A far ref saturates: the vector is scaled onto the limits, its direction kept.
+    #[test]
+    fn limits_scale_the_vector() {
+        let m = model();
+        let core = FingerCore::new(&m, I, &Config::default()).unwrap();
+        let mut wide = m.clone();
+        let c = &m.fingers[I];
+        let mut lim = *c.limits();
+        for l in &mut lim {
+            l.velocity *= 1000.0;
+        }
+        wide.fingers[I] = Chain::new(
+            *c.origins(),
+            c.axes().map(|a| a.into_inner()),
+            *c.tip(),
+            lim,
+        );
+        let free = FingerCore::new(&wide, I, &Config::default()).unwrap();
+        let (x, _) = core.tip_kinematics(&q0());
+        let inputs = FingerInputs {
+            joints: Some(joints(I, &q0())),
+            tip_ref: Some(tip_ref(I, &(x + Vector3::new(0.0, 0.03, -0.05)))),
+        };
+        let out = core.step(&inputs, DT, &mut Health::new());
+        let raw = free.step(&inputs, DT, &mut Health::new()).vel_ref;
+        assert!(out.clamped);
+        let ratio = (0..4)
+            .map(|i| out.vel_ref[i].abs() / c.limits()[i].velocity)
+            .fold(0.0, f64::max);
+        assert!((ratio - 1.0).abs() < 1e-12, "the largest ratio is {ratio}");
+        assert!(
+            raw.amax() > 2.0 * out.vel_ref.amax(),
+            "the ref must be far enough"
+        );
+        assert!(
+            (out.vel_ref.normalize() - raw.normalize()).norm() < 1e-9,
+            "direction changed"
+        );
+    }
+
+    #[test]
+    fn samples_of_another_finger_or_out_of_range_latch_safe() {
+        let m = model();
+        let core = FingerCore::new(&m, I, &Config::default()).unwrap();
+        let (x, _) = core.tip_kinematics(&q0());
+        let target = x + Vector3::new(0.0, 0.0, 0.01);
+        let mut h = Health::new();
+        let out = core.step(
+            &FingerInputs {
+                joints: Some(joints(I, &q0())),
+                tip_ref: Some(tip_ref(2, &target)),
+            },
+            DT,
+            &mut h,
+        );
+        assert_eq!(h.safe_reason(), Some((SafeReason::OutOfRange, TIP_REF)));
+        assert_eq!(out.vel_ref, FingerVector::zeros());
+        let mut h = Health::new();
+        core.step(
+            &FingerInputs {
+                joints: Some(joints(0, &q0())),
+                tip_ref: Some(tip_ref(I, &target)),
+            },
+            DT,
+            &mut h,
+        );
+        assert_eq!(h.safe_reason(), Some((SafeReason::OutOfRange, JOINT_STATE)));
+        let mut h = Health::new();
+        let mut q = q0();
+        q[2] = core.limits()[2].lower - 0.3;
+        let out = core.step(
+            &FingerInputs {
+                joints: Some(joints(I, &q)),
+                tip_ref: Some(tip_ref(I, &target)),
+            },
+            DT,
+            &mut h,
+        );
+        assert_eq!(h.safe_reason(), Some((SafeReason::OutOfRange, JOINT_STATE)));
+        assert_eq!(out.vel_ref, FingerVector::zeros());
+        assert!(out.tip.is_none());
+        // an index past the hand is refused at set-up
+        assert!(matches!(
+            FingerCore::new(&m, 4, &Config::default()),
+            Err(LlcFingerError::Finger {
+                finger: 4,
+                fingers: 4
+            })
+        ));
+    }
+
+    #[test]
+    fn position_limits_cut_only_the_outward_component() {
+        let m = model();
+        let lim = *m.fingers[I].limits();
+        let mut q = q0();
+        q[1] = lim[1].upper - 2e-3;
+        let mut qd = FingerVector::new(0.5, 3.0, -0.5, 0.2);
+        assert_eq!(guard_position_limits(&mut qd, &q, &lim, DT), 1);
+        assert!((qd[1] - 1.0).abs() < 1e-9, "stops at the limit: {}", qd[1]);
+        assert_eq!((qd[0], qd[2], qd[3]), (0.5, -0.5, 0.2));
+    }
+}

@@ -165,3 +165,181 @@ pub fn run(cli: &Cli) -> Result<RunSummary, LlcFingerError> {
     tracing::info!(finger, cycles = summary.cycles, safe = ?summary.safe, "llc-finger stopped");
     Ok(summary)
 }
+
+#[cfg(test)]
+mod tests {
+    //! The cycle through real ports, in one process: the test publishes the inputs with
+    //! chosen stamps, calls [`LlcFinger::cycle`] with hand-made ticks and reads the outputs.
+    use super::*;
+    use handarm_msgs::codes::SafeReason;
+    use handarm_runtime::{ClockMode, Subscriber};
+    use nalgebra::Vector3;
+    use std::sync::atomic::{AtomicU32, Ordering};
+
+    const MS: u64 = 1_000_000;
+    const I: usize = 2;
+
+    fn unique_domain(test: &str) -> String {
+        static N: AtomicU32 = AtomicU32::new(0);
+        format!(
+            "t{}-{}-fgr{test}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::Relaxed)
+        )
+    }
+
+    fn tick(k: u64, t_ns: u64) -> Tick {
+        Tick {
+            k,
+            t_ns,
+            dt_ns: 2 * MS,
+            mode: ClockMode::Realtime,
+        }
+    }
+
+    struct Rig {
+        llc: LlcFinger,
+        health: Health,
+        js: Publisher<FingerJointState>,
+        tip_ref: Publisher<FingertipRef>,
+        cmd: Subscriber<FingerJointVelRef>,
+        tip: Subscriber<FingertipState>,
+        _rt: Runtime,
+    }
+
+    impl Rig {
+        fn new(test: &str) -> Self {
+            let rt = Runtime::new(&unique_domain(test), "test").unwrap();
+            let model = HandArm::load_shipped().unwrap();
+            let core = FingerCore::new(&model, I, &Config::default()).unwrap();
+            let llc = LlcFinger::new(&rt, core, &Safety::default()).unwrap();
+            let n = rt.names().clone();
+            Self {
+                llc,
+                health: Health::new(),
+                js: rt.publisher(&n.finger_joint_state(I)).unwrap(),
+                tip_ref: rt.publisher(&n.finger_tip_ref(I)).unwrap(),
+                cmd: rt
+                    .subscriber(&n.finger_joint_vel_ref(I), InputKind::Sensor)
+                    .unwrap(),
+                tip: rt
+                    .subscriber(&n.finger_tip_state(I), InputKind::Sensor)
+                    .unwrap(),
+                _rt: rt,
+            }
+        }
+
+        fn cycle(&mut self, t: &Tick) -> (FingerJointVelRef, Option<FingertipState>) {
+            let before = self.tip.received();
+            assert_eq!(self.llc.cycle(t, &mut self.health).unwrap(), Flow::Continue);
+            let cmd = *self.cmd.latest().unwrap().expect("a command every cycle");
+            assert_eq!(cmd.header.stamp_ns, t.t_ns);
+            assert_eq!(cmd.finger, I as u32);
+            let tip = self.tip.latest().unwrap().copied();
+            let fresh = self.tip.received() > before;
+            (cmd, tip.filter(|_| fresh))
+        }
+
+        fn joints(&mut self, stamp: u64, q: &FingerVector) {
+            let s = FingerJointState::new(Header::default(), I as u32, q, &FingerVector::zeros());
+            self.js.publish(stamp, s).unwrap();
+        }
+
+        fn reference(&mut self, stamp: u64, x: &Vector3<f64>) {
+            let r = FingertipRef::new(Header::default(), I as u32, x, &Vector3::zeros());
+            self.tip_ref.publish(stamp, r).unwrap();
+        }
+    }
+
+    fn q0() -> FingerVector {
+        FingerVector::new(0.0, 0.2, 0.3, 0.2)
+    }
+
+    #[test]
+    fn holds_until_the_first_ref_then_tracks() {
+        let mut r = Rig::new("hold");
+        let (cmd, tip) = r.cycle(&tick(0, 10 * MS));
+        assert_eq!(cmd.q_dot_ref, [0.0; 4]);
+        assert!(tip.is_none());
+        r.joints(11 * MS, &q0());
+        let (cmd, tip) = r.cycle(&tick(1, 12 * MS));
+        assert_eq!(cmd.q_dot_ref, [0.0; 4], "no ref yet: hold");
+        let tip = tip.expect("tip_state from the first joint state on");
+        let x = tip.position_vec();
+        assert_eq!(tip.finger, I as u32);
+        // a ref 5 mm away along the palm frame's z: the tip moves toward it
+        let target = x + Vector3::new(0.0, 0.0, 0.005);
+        r.reference(13 * MS, &target);
+        r.joints(13 * MS, &q0());
+        let (cmd, _) = r.cycle(&tick(2, 14 * MS));
+        let (_, j) = r.llc.core().tip_kinematics(&q0());
+        let v = j * cmd.q_dot_ref_vec();
+        assert!(v.dot(&(target - x)) > 0.0, "tip velocity {v} points away");
+        assert!((v[2] - 0.05).abs() < 0.01, "~gamma * 5 mm/s: {v}");
+        assert!(!r.health.is_safe());
+    }
+
+    #[test]
+    fn nan_in_tip_ref_latches_safe_and_zero_output() {
+        let mut r = Rig::new("nan");
+        r.joints(MS, &q0());
+        let (_, tip) = r.cycle(&tick(0, 2 * MS));
+        let x = tip.unwrap().position_vec() + Vector3::new(0.0, 0.004, 0.0);
+        r.reference(3 * MS, &x);
+        r.joints(3 * MS, &q0());
+        let (cmd, _) = r.cycle(&tick(1, 4 * MS));
+        assert!(
+            cmd.q_dot_ref_vec().norm() > 1e-3,
+            "tracking before the fault"
+        );
+        r.reference(5 * MS, &Vector3::new(0.0, f64::NAN, 0.0));
+        r.joints(5 * MS, &q0());
+        let (cmd, tip) = r.cycle(&tick(2, 6 * MS));
+        assert_eq!(
+            r.health.safe_reason(),
+            Some((SafeReason::NonFinite, TIP_REF))
+        );
+        assert_eq!(cmd.q_dot_ref, [0.0; 4]);
+        assert!(tip.is_some(), "tip state keeps going out");
+        r.reference(7 * MS, &x);
+        r.joints(7 * MS, &q0());
+        let (cmd, _) = r.cycle(&tick(3, 8 * MS));
+        assert_eq!(cmd.q_dot_ref, [0.0; 4], "SAFE is latched");
+    }
+
+    #[test]
+    fn stale_joint_state_latches_safe() {
+        let mut r = Rig::new("stale");
+        r.joints(MS, &q0());
+        let (_, tip) = r.cycle(&tick(0, 2 * MS));
+        let x = tip.unwrap().position_vec() + Vector3::new(0.003, 0.0, 0.0);
+        let bound = Safety::default().joint_state_max_age_ms * MS;
+        // the ref keeps coming, the joint state does not
+        r.reference(2 * MS, &x);
+        let (cmd, _) = r.cycle(&tick(1, MS + bound));
+        assert!(!r.health.is_safe(), "at the bound is still fresh");
+        assert!(cmd.q_dot_ref_vec().norm() > 0.0);
+        r.reference(MS + bound, &x);
+        let (cmd, tip) = r.cycle(&tick(2, MS + bound + 1));
+        assert_eq!(
+            r.health.safe_reason(),
+            Some((SafeReason::StaleInput, JOINT_STATE))
+        );
+        assert_eq!(cmd.q_dot_ref, [0.0; 4]);
+        assert!(tip.is_none());
+    }
+
+    #[test]
+    fn cli_takes_the_finger_and_refuses_a_fifth() {
+        use clap::Parser;
+        let c = Cli::parse_from(["llc-finger", "--finger", "3", "--rate", "250"]);
+        assert_eq!(c.finger, 3);
+        assert_eq!(c.rt.rate_or(DEFAULT_RATE_HZ), 250.0);
+        assert!(Cli::try_parse_from(["llc-finger", "--finger", "4"]).is_err());
+        assert!(
+            Cli::try_parse_from(["llc-finger"]).is_err(),
+            "--finger is required"
+        );
+        assert_eq!(process_name(3), "llc-finger-3");
+    }
+}
