@@ -140,12 +140,31 @@ pub struct Cli {
     /// do not echo the children's log lines
     #[arg(long)]
     pub quiet: bool,
+    /// append an argument to one process's command line, e.g.
+    /// `--arg mlc-master=--feed-forward=off` (repeatable)
+    #[arg(long = "arg", value_name = "PROCESS=ARG")]
+    pub extra_args: Vec<String>,
 }
 
 /// Runs the launcher with its command line; the binary's `main` only maps the result to
 /// an exit code.
 pub fn lib_main(cli: Cli) -> Result<RunOutcome, LaunchError> {
-    let launch = LaunchFile::load(&cli.launch_file)?;
+    let mut launch = LaunchFile::load(&cli.launch_file)?;
+    for extra in &cli.extra_args {
+        let bad = |what: String| LaunchError::Invalid {
+            path: cli.launch_file.clone(),
+            what,
+        };
+        let (name, arg) = extra
+            .split_once('=')
+            .ok_or_else(|| bad(format!("--arg {extra:?} is not PROCESS=ARG")))?;
+        let p = launch
+            .processes
+            .iter_mut()
+            .find(|p| p.name == name)
+            .ok_or_else(|| bad(format!("--arg {extra:?}: no process named {name:?}")))?;
+        p.args.push(arg.to_owned());
+    }
     let domain = cli.domain.unwrap_or_else(|| launch.run.domain.clone());
     if domain.is_empty() || !domain.chars().all(config::valid_domain_char) {
         return Err(LaunchError::Invalid {
@@ -172,6 +191,15 @@ pub fn lib_main(cli: Cli) -> Result<RunOutcome, LaunchError> {
             .unwrap_or(0);
         PathBuf::from("runs").join(format!("{stem}-{secs}"))
     });
+    std::fs::create_dir_all(&run_dir).map_err(|source| LaunchError::Io {
+        what: format!("creating the run folder {}", run_dir.display()),
+        source,
+    })?;
+    // Children get an absolute run folder, whatever their working directory.
+    let run_dir = run_dir.canonicalize().map_err(|source| LaunchError::Io {
+        what: format!("resolving the run folder {}", run_dir.display()),
+        source,
+    })?;
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, stop.clone()).map_err(|source| LaunchError::Io {
@@ -195,6 +223,15 @@ pub fn lib_main(cli: Cli) -> Result<RunOutcome, LaunchError> {
         opts.domain,
         run_dir.display()
     );
+    let pids: String = sup
+        .pids()
+        .iter()
+        .map(|(n, p)| format!("{n} {p}\n"))
+        .collect();
+    std::fs::write(run_dir.join("pids"), pids).map_err(|source| LaunchError::Io {
+        what: "writing the pid list".into(),
+        source,
+    })?;
     let result = sup.run(&stop, &mut monitor);
     drop(sup);
     monitor.update();

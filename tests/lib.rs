@@ -1,0 +1,201 @@
+//! Helpers for the system tests: run a shipped launch file through the real launcher, in a
+//! domain and run folder of the test's own, and read what the run left behind.
+//!
+//! The process binaries are found beside the test executable's folder
+//! (`target/<profile>/`): `cargo nextest run --workspace --release` builds every binary of
+//! the workspace before any test runs, since each binary crate has integration tests.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+/// The binaries the shipped launch files start.
+pub const BINARIES: [&str; 6] = [
+    "handarm-launch",
+    "plant-sim",
+    "vllc-finger",
+    "llc-finger",
+    "llc-arm",
+    "mlc-master",
+];
+
+/// The workspace root (shipped launch, robot, scene and task files live under it).
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ sits in the workspace")
+        .to_owned()
+}
+
+/// `target/<profile>/`, where cargo put the binaries; panics naming any that is missing.
+pub fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("current_exe");
+    // target/<profile>/deps/<test> -> target/<profile>
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("test executable in target/<profile>/deps")
+        .to_owned();
+    let missing: Vec<&str> = BINARIES
+        .iter()
+        .copied()
+        .filter(|b| !dir.join(b).is_file())
+        .collect();
+    assert!(
+        missing.is_empty(),
+        "binaries {missing:?} not in {}: run `cargo build --release --workspace --bins` (or the README's test command)",
+        dir.display()
+    );
+    dir
+}
+
+/// A test's own domain and run folder; the folder is removed on drop unless the test failed
+/// (then it stays for the logs, and its path is printed).
+#[derive(Debug)]
+pub struct Scratch {
+    /// iceoryx2 domain of this run
+    pub domain: String,
+    /// run folder (logs, summary)
+    pub dir: PathBuf,
+}
+
+impl Scratch {
+    /// A fresh domain and folder named after `tag` and this process.
+    pub fn new(tag: &str) -> Scratch {
+        let domain = format!("sys-{tag}-{}", std::process::id());
+        let dir = std::env::temp_dir().join(&domain);
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("create scratch folder");
+        Scratch { domain, dir }
+    }
+
+    /// The run folder the launcher writes to.
+    pub fn run_dir(&self) -> PathBuf {
+        self.dir.join("run")
+    }
+
+    /// Names of files of this domain still in /dev/shm.
+    pub fn shm_leftovers(&self) -> Vec<String> {
+        std::fs::read_dir("/dev/shm")
+            .map(|rd| {
+                rd.filter_map(|e| e.ok())
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.contains(&format!("hdm.{}.", self.domain)))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
+    /// The launcher's command for `launch_file` (relative to the workspace root).
+    pub fn command(&self, launch_file: &str, extra: &[&str]) -> Command {
+        let mut c = Command::new(bin_dir().join("handarm-launch"));
+        c.arg(root().join(launch_file))
+            .args(["--domain", &self.domain])
+            .arg("--run-dir")
+            .arg(self.run_dir())
+            .args(extra)
+            .stdin(Stdio::null());
+        c
+    }
+
+    /// Runs `launch_file` to the end.
+    pub fn launch(&self, launch_file: &str, extra: &[&str]) -> Run {
+        let t0 = Instant::now();
+        let out = self
+            .command(launch_file, extra)
+            .output()
+            .expect("start the launcher");
+        let wall = t0.elapsed();
+        let summary = std::fs::read_to_string(self.run_dir().join("summary.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or(Value::Null);
+        Run { out, summary, wall }
+    }
+
+    /// Starts `launch_file` and returns at once (for fault injection).
+    pub fn spawn(&self, launch_file: &str, extra: &[&str]) -> Child {
+        self.command(launch_file, extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start the launcher")
+    }
+
+    /// Waits until the launcher has written the pid list, then returns the pid of `process`.
+    pub fn pid_of(&self, process: &str, timeout: Duration) -> u32 {
+        let t0 = Instant::now();
+        loop {
+            if let Ok(text) = std::fs::read_to_string(self.run_dir().join("pids"))
+                && let Some(pid) = text.lines().find_map(|l| {
+                    let (n, p) = l.split_once(' ')?;
+                    (n == process).then(|| p.parse().ok()).flatten()
+                })
+            {
+                return pid;
+            }
+            assert!(
+                t0.elapsed() < timeout,
+                "no pid of {process} after {timeout:?}"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("run folder kept for inspection: {}", self.dir.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
+    }
+}
+
+/// What a finished launcher run left.
+#[derive(Debug)]
+pub struct Run {
+    /// exit status and output of the launcher
+    pub out: Output,
+    /// `summary.json` (Null if none)
+    pub summary: Value,
+    /// wall-clock duration
+    pub wall: Duration,
+}
+
+impl Run {
+    /// The launcher's stderr, as text.
+    pub fn stderr(&self) -> String {
+        String::from_utf8_lossy(&self.out.stderr).into_owned()
+    }
+
+    /// The launcher's stdout (children's prefixed logs and the summary table), as text.
+    pub fn stdout(&self) -> String {
+        String::from_utf8_lossy(&self.out.stdout).into_owned()
+    }
+
+    /// Panics with the tail of the logs unless the launcher exited 0.
+    pub fn assert_success(&self) {
+        if !self.out.status.success() {
+            let so = self.stdout();
+            let tail: Vec<&str> = so.lines().rev().take(60).collect();
+            panic!(
+                "launcher failed ({}):\n--- stderr\n{}\n--- stdout (last 60 lines, newest first)\n{}",
+                self.out.status,
+                self.stderr(),
+                tail.join("\n")
+            );
+        }
+    }
+
+    /// A number of the summary at a JSON pointer (e.g. `/plant/final_pos_err_m`).
+    pub fn num(&self, pointer: &str) -> f64 {
+        self.summary
+            .pointer(pointer)
+            .and_then(Value::as_f64)
+            .unwrap_or_else(|| panic!("summary has no number at {pointer}: {:#}", self.summary))
+    }
+}
