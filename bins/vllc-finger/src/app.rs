@@ -1,0 +1,140 @@
+//! The vllc-finger process: command line, wiring of topics, the 1 kHz cycle.
+//!
+//! Per cycle (both clock modes, [`Process::run`]): read `hw/finger/<i>/sensors` (through the
+//! hardware stack: [`SimFinger`] inside [`crate::Checked`] inside [`crate::Saturating`]) and
+//! `finger/<i>/joint_vel_ref` (a peer input with freshness bound and start-up grace), run
+//! [`run_cycle`], which writes `hw/finger/<i>/motor_cmd`, then publish
+//! `finger/<i>/joint_state` and `finger/<i>/tendon_state`, all stamped with the cycle's tick.
+//! The runtime publishes `status/vllc-finger-<i>` (SAFE reason, stale inputs, clamp count)
+//! and obeys `system/estop`.
+
+use std::path::PathBuf;
+
+use handarm_model::HandArm;
+use handarm_msgs::{FingerJointState, FingerJointVelRef, Header, TendonState};
+use handarm_runtime::{
+    Args, Flow, Input, InputKind, Process, RunSummary, RuntimeError, init_tracing,
+};
+
+use crate::cycle::{FingerVllc, guard, run_cycle};
+use crate::hardware::{FingerHardware, REF_INPUT};
+use crate::sim::{Graced, SimFinger};
+use crate::{Config, VllcError};
+
+/// Default cycle rate, Hz (DESIGN.md).
+pub const DEFAULT_RATE_HZ: f64 = 1000.0;
+
+/// The command line of `vllc-finger`.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(
+    name = "vllc-finger",
+    about = "VLLC (4.60)-(4.84) of one DIST-Hand finger"
+)]
+pub struct Cli {
+    /// Shared runtime arguments (domain, clock, rate, ...).
+    #[command(flatten)]
+    pub rt: Args,
+    /// Finger index 0-3 (0 = thumb).
+    #[arg(long)]
+    pub finger: usize,
+    /// The robot's URDF.
+    #[arg(long)]
+    pub robot_urdf: PathBuf,
+    /// The robot's tendon and motor TOML.
+    #[arg(long)]
+    pub robot_tendons: PathBuf,
+    /// VLLC gains and safety bounds (TOML); the documented defaults when absent.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+/// The process name of finger `i`: `vllc-finger-<i>` (status topic, lockstep name, logs).
+pub fn process_name(finger: usize) -> String {
+    format!("vllc-finger-{finger}")
+}
+
+fn secs_to_ns(s: f64) -> u64 {
+    (s * 1e9).round() as u64
+}
+
+fn to_runtime(e: VllcError, cycle: u64) -> RuntimeError {
+    match e {
+        VllcError::Runtime(e) => e,
+        other => RuntimeError::Cycle {
+            cycle,
+            what: other.to_string(),
+        },
+    }
+}
+
+/// Loads everything, then runs the finger's VLLC until a signal, the end of lockstep, or a
+/// fatal error.
+pub fn run(cli: &Cli) -> Result<RunSummary, VllcError> {
+    init_tracing(cli.rt.log_format)?;
+    let finger = cli.finger;
+    if finger >= 4 {
+        return Err(VllcError::Finger { finger });
+    }
+    let config = Config::load_or_default(cli.config.as_deref())?;
+    let model = HandArm::load(&cli.robot_urdf, &cli.robot_tendons)?;
+    let mut core = FingerVllc::from_model(&model, finger, &config)?;
+    let s = &config.safety;
+    let grace_ns = secs_to_ns(s.startup_grace_s);
+
+    let mut process = Process::new(&process_name(finger), &cli.rt)?;
+    let rt = process.runtime();
+    let names = rt.names().clone();
+    let sim = SimFinger::new(rt, finger, secs_to_ns(s.sensor_max_age_s), grace_ns)?;
+    let mut hw = guard(sim, &model, finger, &config);
+    let ref_sub =
+        rt.subscriber::<FingerJointVelRef>(&names.finger_joint_vel_ref(finger), InputKind::Peer)?;
+    let mut refs = Graced::new(
+        Input::new(ref_sub, REF_INPUT, secs_to_ns(s.ref_max_age_s)),
+        grace_ns,
+    );
+    let mut joint_pub = rt.publisher::<FingerJointState>(&names.finger_joint_state(finger))?;
+    let mut tendon_pub = rt.publisher::<TendonState>(&names.finger_tendon_state(finger))?;
+
+    let rate = cli.rt.rate_or(DEFAULT_RATE_HZ);
+    tracing::info!(
+        finger,
+        rate,
+        backend = hw.backend(),
+        config = ?cli.config,
+        "vllc-finger starting"
+    );
+    hw.enable(0)?;
+    let mut last_t_ns = 0;
+    let summary = process.run(rate, |tick, health| {
+        last_t_ns = tick.t_ns;
+        let q_dot_ref = refs.read(tick, health)?.map(|r| r.q_dot_ref_vec());
+        let out = run_cycle(&mut hw, &mut core, tick, q_dot_ref.as_ref(), health)
+            .map_err(|e| to_runtime(e, tick.k))?;
+        if let Some((q, q_dot)) = out.joints {
+            let s = FingerJointState::new(Header::default(), finger as u32, &q, &q_dot);
+            joint_pub.publish_at(tick, s)?;
+        }
+        if let Some(law) = out.law {
+            let s = TendonState {
+                finger: finger as u32,
+                pretension_active: u32::from(law.pretension_active),
+                elongation: law.elongation.into(),
+                tension: law.tension.into(),
+                ..Default::default()
+            };
+            tendon_pub.publish_at(tick, s)?;
+        }
+        Ok(Flow::Continue)
+    });
+    // Power off on every exit path; a failed run's error wins over a failed disable.
+    let disabled = hw.disable(last_t_ns);
+    let summary = summary?;
+    disabled?;
+    tracing::info!(
+        cycles = summary.cycles,
+        overruns = summary.overruns,
+        safe = ?summary.safe,
+        "vllc-finger stopped"
+    );
+    Ok(summary)
+}

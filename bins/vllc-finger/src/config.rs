@@ -1,0 +1,239 @@
+//! The `--config` TOML of vllc-finger: VLLC gains, safety bounds, joint velocity estimate.
+//!
+//! Every section is optional and has the documented defaults of [`Config::default`]; a
+//! section that is present must be complete (so a file never silently mixes its values with
+//! defaults field by field), and unknown fields are refused.
+
+use std::path::Path;
+
+use handarm_control::vllc::{PidGains, VllcGains};
+use serde::Deserialize;
+
+use crate::VllcError;
+
+/// The whole configuration file.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// VLLC gains (4.84) and the motor velocity PID; see [`default_gains`].
+    #[serde(default = "default_gains")]
+    pub law: VllcGains,
+    /// Freshness bounds and range checks of the safety contract.
+    #[serde(default)]
+    pub safety: SafetyConfig,
+    /// How `finger/<i>/joint_state` gets its velocities.
+    #[serde(default)]
+    pub estimator: EstimatorConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            law: default_gains(),
+            safety: SafetyConfig::default(),
+            estimator: EstimatorConfig::default(),
+        }
+    }
+}
+
+/// Default VLLC gains, sized for the HS-81MG of `robots/handarm.toml` (no-load speed
+/// 9.5 rad/s at the output shaft, command = fraction of the supply voltage):
+/// `lambda = 30 /s`, `hold_gain = 20 /s`, PID `kff = 1/9.5` (the torque-speed line's
+/// feed-forward), `kp = 0.2`, `ki = 4`, `kd = 0`, `derivative_filter = 2 ms`, `u_max = 1`.
+pub fn default_gains() -> VllcGains {
+    VllcGains {
+        lambda: 30.0,
+        hold_gain: 20.0,
+        pid: PidGains {
+            kff: 1.0 / 9.5,
+            kp: 0.2,
+            ki: 4.0,
+            kd: 0.0,
+            derivative_filter: 0.002,
+            u_max: 1.0,
+        },
+    }
+}
+
+/// Safety bounds (DESIGN.md, "Safety contract").
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetyConfig {
+    /// freshness bound of `hw/finger/<i>/sensors`, s (default 0.01: 10 periods of the 1 kHz
+    /// sensor stream)
+    pub sensor_max_age_s: f64,
+    /// freshness bound of `finger/<i>/joint_vel_ref`, s (default 0.01: 5 periods of the
+    /// 500 Hz llc-finger)
+    pub ref_max_age_s: f64,
+    /// how long after the first cycle an input may still be missing before that trips SAFE,
+    /// s of the run's clock (default 2.0); until then the finger holds its position
+    pub startup_grace_s: f64,
+    /// joint angle readings may exceed the URDF limits by this much before they count as out
+    /// of range, rad (default 0.1: the plant's joint stops are soft)
+    pub joint_margin_rad: f64,
+    /// motor speed readings above this multiple of the motor's no-load speed are out of
+    /// range (default 2.0)
+    pub motor_speed_factor: f64,
+    /// joint velocity references may exceed the URDF velocity limits by this fraction before
+    /// they count as out of range (default 0.01; llc-finger already scales into the limits)
+    pub ref_speed_tolerance: f64,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        Self {
+            sensor_max_age_s: 0.01,
+            ref_max_age_s: 0.01,
+            startup_grace_s: 2.0,
+            joint_margin_rad: 0.1,
+            motor_speed_factor: 2.0,
+            ref_speed_tolerance: 0.01,
+        }
+    }
+}
+
+/// Joint velocity estimate published on `finger/<i>/joint_state`.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EstimatorConfig {
+    /// time constant of the first-order low-pass on the backward difference of the joint
+    /// sensors, s (default 0.002; 0 = raw difference). Without trusted joint sensors the
+    /// velocity is the motor-model estimate `A+ B alpha_dot` (4.70) instead, unfiltered.
+    pub velocity_filter_s: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self {
+            velocity_filter_s: 0.002,
+        }
+    }
+}
+
+impl Config {
+    /// Reads and validates a config file.
+    pub fn load(path: &Path) -> Result<Self, VllcError> {
+        let text = std::fs::read_to_string(path).map_err(|source| VllcError::ConfigRead {
+            file: path.to_owned(),
+            source,
+        })?;
+        let cfg: Config = toml::from_str(&text).map_err(|source| VllcError::ConfigParse {
+            file: path.to_owned(),
+            source,
+        })?;
+        cfg.validate(&path.display().to_string())?;
+        Ok(cfg)
+    }
+
+    /// The file at `path`, or the defaults when `None`.
+    pub fn load_or_default(path: Option<&Path>) -> Result<Self, VllcError> {
+        match path {
+            Some(p) => Self::load(p),
+            None => {
+                let c = Self::default();
+                c.validate("defaults")?;
+                Ok(c)
+            }
+        }
+    }
+
+    /// Range checks the control crate does not do itself (it checks the gains when the
+    /// VLLC is built). `origin` names the file in errors.
+    pub fn validate(&self, origin: &str) -> Result<(), VllcError> {
+        let s = &self.safety;
+        let checks: [(&'static str, f64, bool, &'static str); 8] = [
+            (
+                "safety.sensor_max_age_s",
+                s.sensor_max_age_s,
+                s.sensor_max_age_s > 0.0,
+                "must be > 0",
+            ),
+            (
+                "safety.ref_max_age_s",
+                s.ref_max_age_s,
+                s.ref_max_age_s > 0.0,
+                "must be > 0",
+            ),
+            (
+                "safety.startup_grace_s",
+                s.startup_grace_s,
+                s.startup_grace_s >= 0.0,
+                "must be >= 0",
+            ),
+            (
+                "safety.joint_margin_rad",
+                s.joint_margin_rad,
+                s.joint_margin_rad >= 0.0,
+                "must be >= 0",
+            ),
+            (
+                "safety.motor_speed_factor",
+                s.motor_speed_factor,
+                s.motor_speed_factor > 0.0,
+                "must be > 0",
+            ),
+            (
+                "safety.ref_speed_tolerance",
+                s.ref_speed_tolerance,
+                s.ref_speed_tolerance >= 0.0,
+                "must be >= 0",
+            ),
+            (
+                "estimator.velocity_filter_s",
+                self.estimator.velocity_filter_s,
+                self.estimator.velocity_filter_s >= 0.0,
+                "must be >= 0",
+            ),
+            (
+                "law.pid.u_max",
+                self.law.pid.u_max,
+                self.law.pid.u_max > 0.0 && self.law.pid.u_max <= 1.0,
+                "a motor command is a fraction of the supply voltage: must be in (0, 1]",
+            ),
+        ];
+        for (field, value, ok, reason) in checks {
+            if !(value.is_finite() && ok) {
+                return Err(VllcError::ConfigValue {
+                    origin: origin.to_owned(),
+                    field,
+                    value,
+                    reason,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_gives_the_defaults() {
+        let c: Config = toml::from_str("").unwrap();
+        assert_eq!(c, Config::default());
+        c.validate("t").unwrap();
+    }
+
+    #[test]
+    fn unknown_fields_and_partial_sections_are_refused() {
+        let e = toml::from_str::<Config>("[safety]\nsensor_max_age = 0.01\n").unwrap_err();
+        assert!(e.to_string().contains("sensor_max_age"), "{e}");
+        // a [law] section without its pid table is incomplete
+        let e = toml::from_str::<Config>("[law]\nlambda = 1.0\nhold_gain = 1.0\n").unwrap_err();
+        assert!(e.to_string().contains("pid"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_values_name_the_field() {
+        let mut c = Config::default();
+        c.law.pid.u_max = 1.5;
+        let e = c.validate("f.toml").unwrap_err().to_string();
+        assert!(e.contains("law.pid.u_max") && e.contains("f.toml"), "{e}");
+        let mut c = Config::default();
+        c.safety.ref_max_age_s = f64::NAN;
+        let e = c.validate("f.toml").unwrap_err().to_string();
+        assert!(e.contains("safety.ref_max_age_s"), "{e}");
+    }
+}

@@ -1,0 +1,32 @@
+//! vllc-finger: the VLLC of one DIST-Hand finger (thesis Section 4.3, (4.60)-(4.84)) and the
+//! finger's hardware boundary, the only process that touches its actuators and raw sensors.
+//!
+//! - [`hardware`]: the [`FingerHardware`] trait (read sensors, write motor commands, enable,
+//!   disable, fault) and the safety wrappers around any implementation: [`Checked`] (sensor
+//!   validation) and [`Saturating`] (command limit, clamp count).
+//! - [`sim`]: the simulated backend over plant-sim's `hw/finger/<i>/*` topics, and
+//!   [`sim::Graced`], a runtime `Input` with a start-up grace.
+//! - [`cycle`]: one cycle without processes, [`FingerVllc`] (law + modes: waiting, tracking,
+//!   SAFE hold) and [`run_cycle`] (hardware stack + law).
+//! - [`config`]: the `--config` TOML ([`Config`]).
+//! - [`app`]: the process ([`Cli`], [`run`]).
+//!
+//! A motor command is a duty: the motor voltage as a fraction of the supply voltage, in
+//! [-1, 1], scaling the HS-81MG torque-speed line `tau = tau_stall (u - alpha_dot / w0)`
+//! (plant-sim's motor model, `handarm_model::MotorModel::torque`).
+
+pub mod app;
+pub mod config;
+pub mod cycle;
+mod error;
+pub mod hardware;
+pub mod sim;
+
+pub use app::{Cli, DEFAULT_RATE_HZ, process_name, run};
+pub use config::{Config, EstimatorConfig, SafetyConfig, default_gains};
+pub use cycle::{CycleOutput, FingerVllc, Guarded, Mode, guard, run_cycle};
+pub use error::VllcError;
+pub use hardware::{
+    Checked, FaultKind, FingerHardware, HwFault, MotorCommand, Saturating, SensorLimits,
+    SensorReading,
+};
