@@ -178,13 +178,12 @@ fn realtime_tracks_then_goes_safe_when_the_joint_state_stops() {
     );
 }
 
+/// Every command of a run: (stamp, q_dot_ref bits).
+type Commands = Vec<(u64, [u64; 6])>;
+
 /// One lockstep run of `ticks` 1 ms ticks (llc-arm every 2nd): returns every command
 /// (stamp, q_dot bits) and the final joint angles.
-fn lockstep_run(
-    model: &HandArm,
-    d: &str,
-    ticks: u64,
-) -> (Vec<(u64, [u64; 6])>, Vector6<f64>, PalmGoal) {
+fn lockstep_run(model: &HandArm, d: &str, ticks: u64) -> (Commands, Vector6<f64>, PalmGoal) {
     let rt = Runtime::new(d, "test-plant").unwrap();
     let mut p = ports(&rt);
     let common = [
@@ -216,7 +215,7 @@ fn lockstep_run(
         }
         master.step().unwrap();
         if goal.is_none() {
-            goal = p.palm.latest().unwrap().map(|_| self::goal(&model));
+            goal = p.palm.latest().unwrap().map(|_| self::goal(model));
         }
         if let Some(c) = p.cmd.read(&tick).unwrap() {
             if cmds.last().is_none_or(|(s, _)| *s != c.header.stamp_ns) {
