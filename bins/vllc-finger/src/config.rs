@@ -59,10 +59,11 @@ pub fn default_gains() -> VllcGains {
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SafetyConfig {
-    /// freshness bound of `hw/finger/<i>/sensors`, s (default 0.01: 10 periods of the 1 kHz
-    /// sensor stream)
+    /// freshness bound of `hw/finger/<i>/sensors`, s (default 0.02: 20 periods of the 1 kHz
+    /// sensor stream, so that a scheduling hiccup of a loaded machine in real-time mode is
+    /// not a fault)
     pub sensor_max_age_s: f64,
-    /// freshness bound of `finger/<i>/joint_vel_ref`, s (default 0.01: 5 periods of the
+    /// freshness bound of `finger/<i>/joint_vel_ref`, s (default 0.02: 10 periods of the
     /// 500 Hz llc-finger)
     pub ref_max_age_s: f64,
     /// how long after the first cycle an input may still be missing before that trips SAFE,
@@ -82,8 +83,8 @@ pub struct SafetyConfig {
 impl Default for SafetyConfig {
     fn default() -> Self {
         Self {
-            sensor_max_age_s: 0.01,
-            ref_max_age_s: 0.01,
+            sensor_max_age_s: 0.02,
+            ref_max_age_s: 0.02,
             startup_grace_s: 2.0,
             joint_margin_rad: 0.1,
             motor_speed_factor: 2.0,

@@ -1,0 +1,184 @@
+//! Closed loop without processes: the four finger VLLCs, each behind its hardware stack
+//! (`guard`: Checked + Saturating) over a fake `FingerHardware` that is plant-sim's own
+//! world model (`handarm_plant::Plant`: 22-DOF tree under gravity, tendons, HS-81MG motors),
+//! on the shipped robot and the thesis scene, 1 kHz VLLC ticks of 10 plant steps.
+
+// Index loops over fingers read like the equations.
+#![allow(clippy::needless_range_loop)]
+
+use std::cell::RefCell;
+use std::path::Path;
+use std::rc::Rc;
+
+use handarm_control::vllc::{JointVector, MotorVector};
+use handarm_model::HandArm;
+use handarm_plant::{Plant, PlantInputs, Scene};
+use handarm_runtime::{ClockMode, Health, Tick};
+use handarm_vllc_finger::{
+    Config, FingerHardware, FingerVllc, HwFault, Mode, MotorCommand, SensorReading, VllcError,
+    guard, run_cycle,
+};
+
+struct World {
+    plant: Plant,
+    inputs: PlantInputs,
+}
+
+/// Finger `i` of the shared plant as a `FingerHardware`.
+struct PlantFinger {
+    world: Rc<RefCell<World>>,
+    i: usize,
+}
+
+impl FingerHardware for PlantFinger {
+    fn backend(&self) -> &'static str {
+        "plant"
+    }
+    fn has_joint_sensors(&self) -> bool {
+        true
+    }
+    fn enable(&mut self, _: u64) -> Result<(), VllcError> {
+        Ok(())
+    }
+    fn disable(&mut self, _: u64) -> Result<(), VllcError> {
+        self.world.borrow_mut().inputs.motor_cmd[self.i] = [0.0; 5];
+        Ok(())
+    }
+    fn read(&mut self, tick: &Tick, _: &mut Health) -> Result<Option<SensorReading>, VllcError> {
+        let s = self.world.borrow().plant.finger_sensors(self.i);
+        Ok(Some(SensorReading {
+            stamp_ns: tick.t_ns,
+            joint_angles: Some(JointVector::from(s.joint_angles)),
+            motor_angles: MotorVector::from(s.motor_angles),
+            motor_velocities: MotorVector::from(s.motor_velocities),
+        }))
+    }
+    fn write(&mut self, _: &Tick, cmd: &MotorCommand, _: &mut Health) -> Result<(), VllcError> {
+        self.world.borrow_mut().inputs.motor_cmd[self.i] = cmd.duty.into();
+        Ok(())
+    }
+    fn fault(&self) -> Option<HwFault> {
+        None
+    }
+}
+
+fn scene() -> Scene {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/thesis.toml");
+    Scene::load(&p).expect("thesis scene")
+}
+
+/// Joint velocity reference of finger `i` at time `t`: still for 0.3 s (the PIDs build the
+/// holding torques against gravity), then a 0.5 Hz sine on every joint, a different phase
+/// per finger; finger 3 stays still throughout.
+fn reference(i: usize, t: f64) -> JointVector {
+    if i == 3 || t < 0.3 {
+        return JointVector::zeros();
+    }
+    let w = std::f64::consts::TAU * 0.5;
+    let s = (w * (t - 0.3) + i as f64).sin();
+    JointVector::new(0.3 * s, 0.5 * s, -0.5 * s, 0.5 * s)
+}
+
+#[test]
+fn tracking_a_joint_velocity_ref_keeps_every_t1_t4_tension_positive() {
+    let model = HandArm::load_shipped().expect("shipped robot");
+    let cfg = Config::default();
+    let plant = Plant::new(&model, &scene()).expect("plant");
+    let world = Rc::new(RefCell::new(World {
+        plant,
+        inputs: PlantInputs::default(),
+    }));
+    let mut hw: Vec<_> = (0..4)
+        .map(|i| {
+            guard(
+                PlantFinger {
+                    world: world.clone(),
+                    i,
+                },
+                &model,
+                i,
+                &cfg,
+            )
+        })
+        .collect();
+    let mut cores: Vec<FingerVllc> = (0..4)
+        .map(|i| FingerVllc::from_model(&model, i, &cfg).expect("vllc"))
+        .collect();
+    let mut health = [Health::new(); 4];
+    let q0: Vec<JointVector> = (0..4)
+        .map(|i| JointVector::from(world.borrow().plant.finger_state(i).0))
+        .collect();
+    let mut q_ref = q0.clone();
+
+    let dt = 1e-3;
+    let ticks = 2300;
+    let mut min_t14 = [f64::INFINITY; 4];
+    let mut min_t56 = f64::INFINITY;
+    let mut max_err = [0.0f64; 4];
+    let mut pretension_cycles = 0;
+    let mut excursion = [0.0f64; 4];
+    for k in 0..ticks {
+        let t = k as f64 * dt;
+        let tick = Tick {
+            k,
+            t_ns: k * 1_000_000,
+            dt_ns: 1_000_000,
+            mode: ClockMode::Lockstep,
+        };
+        for i in 0..4 {
+            let r = reference(i, t);
+            let out = run_cycle(&mut hw[i], &mut cores[i], &tick, Some(&r), &mut health[i])
+                .expect("cycle");
+            assert_eq!(
+                out.mode,
+                Mode::Tracking,
+                "finger {i} at {t} s: {:?}",
+                health[i]
+            );
+            if out.law.is_some_and(|l| l.pretension_active) {
+                pretension_cycles += 1;
+            }
+            // the reference integrates what was commanded at this tick over the next
+            q_ref[i] += r * dt;
+        }
+        let inputs = world.borrow().inputs;
+        world.borrow_mut().plant.tick(&inputs).expect("plant tick");
+        let w = world.borrow();
+        for i in 0..4 {
+            let f = w.plant.tendon_tensions(i);
+            min_t14[i] = f[..4].iter().fold(min_t14[i], |m, &x| m.min(x));
+            min_t56 = min_t56.min(f[4].min(f[5]));
+            let q = JointVector::from(w.plant.finger_state(i).0);
+            if t > 0.3 {
+                max_err[i] = max_err[i].max((q - q_ref[i]).amax());
+            }
+            excursion[i] = excursion[i].max((q - q0[i]).amax());
+        }
+    }
+    for i in 0..4 {
+        assert!(
+            min_t14[i] > 0.0,
+            "finger {i}: a T1-T4 tendon went slack (min tension {} N)",
+            min_t14[i]
+        );
+        assert!(!health[i].is_safe(), "finger {i}: {:?}", health[i]);
+    }
+    assert!(min_t56 > 0.0, "T5/T6 went slack (min {min_t56} N)");
+    // the fingers follow the integrated reference (joint tracking within 0.03 rad) ...
+    for (i, e) in max_err.iter().enumerate() {
+        assert!(*e < 0.03, "finger {i}: max joint error {e} rad");
+    }
+    // ... and moved: the moving fingers swing up to 2 x 0.16 rad from the start, the still
+    // one stays put
+    for i in 0..3 {
+        assert!(
+            excursion[i] > 0.1,
+            "finger {i} moved only {} rad",
+            excursion[i]
+        );
+    }
+    assert!(excursion[3] < 0.01, "finger 3 drifted {} rad", excursion[3]);
+    eprintln!(
+        "min T1-T4 tension per finger {min_t14:?} N, min T5/T6 {min_t56} N, max joint error {max_err:?} rad, excursion {excursion:?} rad, pretension active {pretension_cycles} finger-cycles"
+    );
+}
