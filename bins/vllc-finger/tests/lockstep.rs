@@ -145,9 +145,8 @@ fn run(tag: &str, ticks: u64, quiet: u64) -> Run {
         inputs.motor_cmd[1] = c.voltage;
         for i in [0, 2, 3] {
             let d = plant.drive(i);
-            for m in 0..5 {
-                inputs.motor_cmd[i][m] = 20.0 * (hold[i][m] - d.alpha[m]) - 0.1 * d.alpha_d[m];
-            }
+            let u = (hold[i] - d.alpha) * 20.0 - d.alpha_d * 0.1;
+            inputs.motor_cmd[i] = u.into();
         }
         plant.tick(&inputs).expect("plant");
         if tick.k < ticks {
