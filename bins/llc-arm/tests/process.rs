@@ -6,9 +6,10 @@ mod common;
 
 use common::{ChildGuard, domain_files, unique_domain};
 use handarm_model::HandArm;
-use handarm_msgs::codes::{ProcessState, SafeReason};
+use handarm_msgs::codes::{EstopCause, ProcessState, SafeReason};
 use handarm_msgs::{
-    ArmJointState, ArmJointVelRef, Header, PalmGoal, PalmState, Pose, ProcessStatus, Twist,
+    ArmJointState, ArmJointVelRef, EStop, FixedName, Header, PalmGoal, PalmState, Pose,
+    ProcessStatus, Twist,
 };
 use handarm_runtime::{InputKind, LockstepMaster, Runtime, StopFlag, monotonic_ns};
 use nalgebra::{Vector3, Vector6};
@@ -257,6 +258,54 @@ fn lockstep_closed_loop_is_deterministic() {
     let (b, qb, _) = lockstep_run(&model, &unique_domain("armls-b"), 2000);
     assert_eq!(a, b, "two lockstep runs differ");
     assert_eq!(qa, qb);
+}
+
+/// `system/estop` latches SAFE (reason Estop) and the commands go to zero.
+#[test]
+fn estop_latches_safe_and_zero_commands() {
+    let d = unique_domain("armestop");
+    let model = HandArm::load_shipped().unwrap();
+    let rt = Runtime::new(&d, "test-plant").unwrap();
+    let mut p = ports(&rt);
+    let mut estop = rt.publisher::<EStop>(&rt.names().system_estop()).unwrap();
+    let _child = ChildGuard::spawn(EXE, &["--domain", &d]);
+    let g = goal(&model);
+    let started = Instant::now();
+    let mut raised: Option<u64> = None;
+    let mut moving = false;
+    loop {
+        assert!(started.elapsed() < T, "no SAFE after the estop");
+        let now = monotonic_ns();
+        p.js.publish(
+            now,
+            ArmJointState::new(Header::default(), &q0(), &Vector6::zeros()),
+        )
+        .unwrap();
+        p.goal.publish(now, g).unwrap();
+        if let Some(c) = p.cmd.latest().unwrap() {
+            if raised.is_none() && c.q_dot_ref_vec().norm() > 1e-3 {
+                moving = true;
+                let e = EStop {
+                    source: FixedName::new("test"),
+                    cause: EstopCause::Operator.code(),
+                    ..Default::default()
+                };
+                estop.publish(now, e).unwrap();
+                raised = Some(now);
+            }
+            if let Some(t) = raised
+                && c.header.stamp_ns > t + 10_000_000
+                && let Some(s) = p.status.latest().unwrap()
+                && s.state == ProcessState::Safe.code()
+            {
+                assert_eq!(s.safe_reason, SafeReason::Estop.code());
+                assert_eq!(c.q_dot_ref, [0.0; 6], "SAFE commands zero");
+                break;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert!(moving, "the arm tracked before the estop");
 }
 
 /// A broken config file fails at once with a message naming the file and the field.
