@@ -85,22 +85,11 @@ fn arm_cycles_do_not_allocate() {
         dt_ns: 2_000_000,
         mode: ClockMode::Realtime,
     };
-    let mut cycle = |k: u64, health: &mut Health| {
-        let t = tick(k);
-        let js = ArmJointState::new(Header::default(), &q0(), &Vector6::zeros());
-        js_pub.publish(t.t_ns - 500_000, js).unwrap();
-        goal_pub.publish(t.t_ns - 500_000, g).unwrap();
-        llc.cycle(&t, health).unwrap();
-    };
-    for k in 0..3 {
-        cycle(k, &mut health);
-    }
-    drop(cycle);
     // The runtime's publish allocates inside iceoryx2's send (a runtime matter): measure one
     // bare publish, and require that the cycle, which publishes twice, adds nothing to it.
     let mut worst = 0;
     let mut per_publish = usize::MAX;
-    for k in 3..200 {
+    for k in 0..200 {
         let t = tick(k);
         let js = ArmJointState::new(Header::default(), &q0(), &Vector6::zeros());
         let a = allocations();
@@ -109,7 +98,10 @@ fn arm_cycles_do_not_allocate() {
         goal_pub.publish(t.t_ns - 500_000, g).unwrap();
         let b = allocations();
         llc.cycle(&t, &mut health).unwrap();
-        worst = worst.max(allocations() - b);
+        // after warm-up cycles that may set up connections
+        if k >= 3 {
+            worst = worst.max(allocations() - b);
+        }
     }
     assert!(
         per_publish <= 1,
