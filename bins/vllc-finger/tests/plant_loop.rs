@@ -15,13 +15,15 @@ use handarm_model::HandArm;
 use handarm_plant::{Plant, PlantInputs, Scene};
 use handarm_runtime::{ClockMode, Health, Tick};
 use handarm_vllc_finger::{
-    Config, FingerHardware, FingerVllc, HwFault, Mode, MotorCommand, SensorReading, VllcError,
-    guard, run_cycle,
+    Config, FingerHardware, FingerVllc, Guarded, HwFault, Mode, MotorCommand, SensorReading,
+    VllcError, guard, run_cycle,
 };
 
 struct World {
     plant: Plant,
     inputs: PlantInputs,
+    /// a glitch: (finger, motor, duty) applied instead of the VLLC's command
+    glitch: Option<(usize, usize, f64)>,
 }
 
 /// Finger `i` of the shared plant as a `FingerHardware`.
@@ -54,7 +56,13 @@ impl FingerHardware for PlantFinger {
         }))
     }
     fn write(&mut self, _: &Tick, cmd: &MotorCommand, _: &mut Health) -> Result<(), VllcError> {
-        self.world.borrow_mut().inputs.motor_cmd[self.i] = cmd.duty.into();
+        let mut w = self.world.borrow_mut();
+        w.inputs.motor_cmd[self.i] = cmd.duty.into();
+        if let Some((i, m, u)) = w.glitch
+            && i == self.i
+        {
+            w.inputs.motor_cmd[i][m] = u;
+        }
         Ok(())
     }
     fn fault(&self) -> Option<HwFault> {
@@ -79,31 +87,53 @@ fn reference(i: usize, t: f64) -> JointVector {
     JointVector::new(0.3 * s, 0.5 * s, -0.5 * s, 0.5 * s)
 }
 
-#[test]
-fn tracking_a_joint_velocity_ref_keeps_every_t1_t4_tension_positive() {
-    let model = HandArm::load_shipped().expect("shipped robot");
-    let cfg = Config::default();
-    let plant = Plant::new(&model, &scene()).expect("plant");
+/// The four fingers, each a guarded `PlantFinger` and its VLLC, on one plant.
+type Hand = (
+    Rc<RefCell<World>>,
+    Vec<Guarded<PlantFinger>>,
+    Vec<FingerVllc>,
+);
+
+fn hand(model: &HandArm, cfg: &Config) -> Hand {
+    let plant = Plant::new(model, &scene()).expect("plant");
     let world = Rc::new(RefCell::new(World {
         plant,
         inputs: PlantInputs::default(),
+        glitch: None,
     }));
-    let mut hw: Vec<_> = (0..4)
+    let hw: Vec<_> = (0..4)
         .map(|i| {
             guard(
                 PlantFinger {
                     world: world.clone(),
                     i,
                 },
-                &model,
+                model,
                 i,
-                &cfg,
+                cfg,
             )
         })
         .collect();
-    let mut cores: Vec<FingerVllc> = (0..4)
-        .map(|i| FingerVllc::from_model(&model, i, &cfg).expect("vllc"))
+    let cores: Vec<FingerVllc> = (0..4)
+        .map(|i| FingerVllc::from_model(model, i, cfg).expect("vllc"))
         .collect();
+    (world, hw, cores)
+}
+
+fn tick(k: u64) -> Tick {
+    Tick {
+        k,
+        t_ns: k * 1_000_000,
+        dt_ns: 1_000_000,
+        mode: ClockMode::Lockstep,
+    }
+}
+
+#[test]
+fn tracking_a_joint_velocity_ref_keeps_every_t1_t4_tension_positive() {
+    let model = HandArm::load_shipped().expect("shipped robot");
+    let cfg = Config::default();
+    let (world, mut hw, mut cores) = hand(&model, &cfg);
     let mut health = [Health::new(); 4];
     let q0: Vec<JointVector> = (0..4)
         .map(|i| JointVector::from(world.borrow().plant.finger_state(i).0))
@@ -119,12 +149,7 @@ fn tracking_a_joint_velocity_ref_keeps_every_t1_t4_tension_positive() {
     let mut excursion = [0.0f64; 4];
     for k in 0..ticks {
         let t = k as f64 * dt;
-        let tick = Tick {
-            k,
-            t_ns: k * 1_000_000,
-            dt_ns: 1_000_000,
-            mode: ClockMode::Lockstep,
-        };
+        let tick = tick(k);
         for i in 0..4 {
             let r = reference(i, t);
             let out = run_cycle(&mut hw[i], &mut cores[i], &tick, Some(&r), &mut health[i])
@@ -180,5 +205,86 @@ fn tracking_a_joint_velocity_ref_keeps_every_t1_t4_tension_positive() {
     assert!(excursion[3] < 0.01, "finger 3 drifted {} rad", excursion[3]);
     eprintln!(
         "min T1-T4 tension per finger {min_t14:?} N, min T5/T6 {min_t56} N, max joint error {max_err:?} rad, excursion {excursion:?} rad, pretension active {pretension_cycles} finger-cycles"
+    );
+}
+
+struct Glitch {
+    /// T1 of finger 1 went slack during the glitch
+    slack_seen: bool,
+    /// 1 ms ticks with T1 slack from 10 ms after the glitch on
+    slack_after: usize,
+    /// finger-1 cycles with the pretension term acting after the glitch
+    active_after: usize,
+    /// T1-T6 tensions of finger 1 at the end, N
+    final_tensions: [f64; 6],
+}
+
+/// A driver glitch pays T1 of finger 1 out at full duty during [0.3, 0.36) s (M1 pays T1
+/// out: B[T1][M1] > 0); the reference stays zero; 1.5 s in all.
+fn glitch_run(lambda: f64) -> Glitch {
+    let model = HandArm::load_shipped().expect("shipped robot");
+    let mut cfg = Config::default();
+    cfg.law.lambda = lambda;
+    let (world, mut hw, mut cores) = hand(&model, &cfg);
+    let mut health = [Health::new(); 4];
+    let zero = JointVector::zeros();
+    let mut g = Glitch {
+        slack_seen: false,
+        slack_after: 0,
+        active_after: 0,
+        final_tensions: [0.0; 6],
+    };
+    for k in 0..1500u64 {
+        let t = k as f64 * 1e-3;
+        world.borrow_mut().glitch = (0.3..0.36).contains(&t).then_some((1, 0, 1.0));
+        for i in 0..4 {
+            let out = run_cycle(
+                &mut hw[i],
+                &mut cores[i],
+                &tick(k),
+                Some(&zero),
+                &mut health[i],
+            )
+            .expect("cycle");
+            if i == 1 && t >= 0.36 && out.law.is_some_and(|l| l.pretension_active) {
+                g.active_after += 1;
+            }
+        }
+        let inputs = world.borrow().inputs;
+        world.borrow_mut().plant.tick(&inputs).expect("plant tick");
+        let t1 = world.borrow().plant.tendon_tensions(1)[0];
+        g.slack_seen |= t1 == 0.0;
+        if t >= 0.37 && t1 == 0.0 {
+            g.slack_after += 1;
+        }
+    }
+    g.final_tensions = world.borrow().plant.tendon_tensions(1);
+    g
+}
+
+/// The glitch slackens T1 (and the other tendons swing the joints meanwhile); the
+/// pretension term (4.79)-(4.84) keeps it taut from 10 ms after the glitch on. With a
+/// vanishing gain lambda the same run goes slack again: the term is what does it. (Bringing
+/// the joints back is the LLC's position loop, not the VLLC's.)
+#[test]
+fn the_pretension_law_re_tensions_a_slackened_tendon() {
+    let with = glitch_run(Config::default().law.lambda);
+    assert!(with.slack_seen, "the glitch must slacken T1");
+    assert!(with.active_after > 0, "the pretension term never acted");
+    assert_eq!(
+        with.slack_after, 0,
+        "T1 slack for {} ms after the glitch",
+        with.slack_after
+    );
+    let f = with.final_tensions;
+    assert!(f.iter().all(|&x| x > 1.0), "final tensions {f:?}");
+    let without = glitch_run(1e-9);
+    assert!(
+        without.slack_after > 0,
+        "without the pretension term T1 should go slack again"
+    );
+    eprintln!(
+        "glitch: pretension active {} cycles, T1 slack after it {} ms (with lambda ~0: {} ms), final tensions {f:?}",
+        with.active_after, with.slack_after, without.slack_after
     );
 }
