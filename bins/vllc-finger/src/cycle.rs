@@ -310,6 +310,7 @@ mod tests {
     struct FakeFinger {
         next: Option<SensorReading>,
         written: Vec<MotorCommand>,
+        fault: Option<HwFault>,
     }
 
     impl FingerHardware for FakeFinger {
@@ -333,7 +334,7 @@ mod tests {
             Ok(())
         }
         fn fault(&self) -> Option<HwFault> {
-            None
+            self.fault
         }
     }
 
@@ -582,6 +583,41 @@ mod tests {
         let ok = JointVector::new(0.0, 4.03, 0.0, -4.03);
         assert_eq!(r.cycle(0, Some(s), Some(ok)).mode, Mode::Tracking);
         assert!(!r.health.is_safe());
+    }
+
+    #[test]
+    fn estop_and_hardware_faults_latch_safe_and_hold() {
+        // estop: the runtime trips the health record before the cycle
+        let mut r = rig();
+        r.cycle(0, Some(reading(&r.core, 0)), Some(REF));
+        r.health.trip(SafeReason::Estop, u32::MAX);
+        let s = reading(&r.core, 1);
+        let mut twin = r.core.vllc().clone();
+        assert_eq!(r.cycle(1, Some(s), Some(REF)).mode, Mode::Safe);
+        let want = twin
+            .safe_step(
+                s.joint_angles.as_ref(),
+                &s.motor_angles,
+                &s.motor_velocities,
+                1e-3,
+            )
+            .unwrap();
+        assert_eq!(r.last_written().duty, want.motor_cmd);
+        // a latched device fault
+        let mut r = rig();
+        r.cycle(0, Some(reading(&r.core, 0)), Some(REF));
+        r.hw.inner_mut().inner_mut().fault = Some(HwFault {
+            kind: crate::FaultKind::NoResponse,
+            motor: Some(3),
+        });
+        assert_eq!(
+            r.cycle(1, Some(reading(&r.core, 1)), Some(REF)).mode,
+            Mode::Safe
+        );
+        assert_eq!(
+            r.health.safe_reason(),
+            Some((SafeReason::Internal, HARDWARE_INPUT))
+        );
     }
 
     #[test]
