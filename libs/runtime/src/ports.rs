@@ -133,7 +133,7 @@ impl<T: Debug + ZeroCopySend + Stamped + Copy + 'static> Subscriber<T> {
             (ClockMode::Lockstep, InputKind::Peer) => stamp < t,
         };
         // Samples held back earlier come first: they are older than anything in the port.
-        for slot in &mut self.held {
+        for slot in self.held.iter_mut().filter(|s| s.is_some()) {
             if let Some(v) = slot
                 && usable(v.header().stamp_ns)
             {

@@ -106,6 +106,10 @@ impl RealtimeExecutor {
         F: FnMut(&Tick, &mut CycleStats) -> Result<Flow, RuntimeError>,
     {
         let period = self.period_ns;
+        // Timer slack (50 us by default for normal threads) would add that much to every
+        // wake-up; ask for 1 ns. Per thread, harmless when refused.
+        // SAFETY: plain prctl on the calling thread.
+        unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong) };
         let start = monotonic_ns();
         let mut n: u64 = 1;
         let mut prev_wake: Option<u64> = None;

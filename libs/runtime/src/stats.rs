@@ -52,6 +52,11 @@ impl Window {
         self.len == 0
     }
 
+    /// The samples held, in no particular order.
+    pub fn samples(&self) -> &[u64] {
+        &self.ring[..self.len]
+    }
+
     /// Forgets every sample.
     pub fn clear(&mut self) {
         self.len = 0;

@@ -20,11 +20,11 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Role {
-    /// Publishes ArmJointState on `<domain>/probe/data` (q[0] = marker, q[1] = index).
+    /// Publishes ArmJointState on `<domain>/probe/data` (`q[0]` = marker, `q[1]` = index).
     Pub {
         #[command(flatten)]
         rt: Args,
-        /// Value of q[0] in every sample.
+        /// Value of `q[0]` in every sample.
         #[arg(long, default_value_t = 1.0)]
         marker: f64,
         /// Stop after this many samples (0: until a signal).
@@ -82,6 +82,13 @@ enum Role {
     },
     /// Opens the domain (cleaning up dead nodes), prints `CLEANED removed failed`, exits.
     Start {
+        #[command(flatten)]
+        rt: Args,
+    },
+    /// Echoes `probe/ping` to `probe/pong` through the runtime ports and `probe/raw_ping` to
+    /// `probe/raw_pong` through plain iceoryx2 ports (the benchmark's baseline), polling both
+    /// in one loop.
+    Echo {
         #[command(flatten)]
         rt: Args,
     },
@@ -268,6 +275,66 @@ fn main() -> Result<()> {
             let runtime = Runtime::new(&rt.domain, "probe-start")?;
             let c = runtime.cleanup();
             out(format_args!("CLEANED {} {}", c.removed, c.failed));
+        }
+        Role::Echo { rt } => {
+            let runtime = Runtime::new(&rt.domain, "probe-echo")?;
+            let stop = StopFlag::from_signals()?;
+            let names = runtime.names().clone();
+            let raw_service = |path: &str| -> Result<_> {
+                let name = names.custom(path);
+                runtime
+                    .node()
+                    .service_builder(
+                        &name
+                            .as_str()
+                            .try_into()
+                            .map_err(|e| anyhow::anyhow!("{e:?}"))?,
+                    )
+                    .publish_subscribe::<ArmJointState>()
+                    .enable_safe_overflow(true)
+                    .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+                    .history_size(HISTORY)
+                    .open_or_create()
+                    .map_err(|e| anyhow::anyhow!("{name}: {e:?}"))
+            };
+            let raw_ping = raw_service("probe/raw_ping")?
+                .subscriber_builder()
+                .create()
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            let raw_pong = raw_service("probe/raw_pong")?
+                .publisher_builder()
+                .create()
+                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            let mut ping = runtime
+                .subscriber::<ArmJointState>(&names.custom("probe/ping"), InputKind::Sensor)?;
+            let mut pong = runtime.publisher::<ArmJointState>(&names.custom("probe/pong"))?;
+            out(format_args!("READY"));
+            let mut last = None;
+            let mut raw_first = false;
+            while !stop.is_set() {
+                // alternate which path is polled first, so that neither waits on the other
+                raw_first = !raw_first;
+                for raw in [raw_first, !raw_first] {
+                    if raw {
+                        while let Some(sample) =
+                            raw_ping.receive().map_err(|e| anyhow::anyhow!("{e:?}"))?
+                        {
+                            let v = *sample.payload();
+                            drop(sample);
+                            raw_pong
+                                .send_copy(v)
+                                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+                        }
+                    } else if let Some(v) = ping.latest()?.copied()
+                        && last != Some(v.header.seq)
+                    {
+                        last = Some(v.header.seq);
+                        pong.publish(v.header.stamp_ns, v)?;
+                    }
+                }
+                // SAFETY: plain syscall; lets other processes run on a loaded machine.
+                unsafe { libc::sched_yield() };
+            }
         }
         Role::Estop { rt } => {
             let mut p = Process::new("probe-estop", &rt)?;
