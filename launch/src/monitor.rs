@@ -19,6 +19,9 @@ use crate::supervisor::RunHooks;
 /// How often the progress line is printed.
 const PROGRESS_EVERY: Duration = Duration::from_secs(2);
 
+/// Between raising estop and stopping the survivors.
+const ESTOP_GRACE: Duration = Duration::from_millis(250);
+
 /// Loop statistics of one process, as last reported on `status/<name>`, with the worst
 /// lateness p99 over the whole run.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -238,8 +241,9 @@ impl RunHooks for Monitor {
         if let Err(err) = self.estop.publish(monotonic_ns(), e) {
             eprintln!("handarm-launch: could not publish estop: {err}");
         }
-        // Give the survivors a few cycles to see it and go SAFE before they are stopped.
-        std::thread::sleep(Duration::from_millis(50));
+        // Give the survivors time to see it, go SAFE and report it (status is published at
+        // 10 Hz) before they are stopped.
+        std::thread::sleep(ESTOP_GRACE);
         self.update();
     }
 }
