@@ -20,6 +20,10 @@
 //! - [`Clock`] / [`Tick`]: time is passed in, never read from a global, so the same cycle
 //!   function runs under both executors and in unit tests ([`ManualClock`]).
 //!
+//! Stamps: every sample carries `header.stamp_ns` in the run's time base (CLOCK_MONOTONIC in
+//! real-time mode, t_k in lockstep); a subscriber keeps the newest by stamp, so a topic's
+//! stamps must not go back.
+//!
 //! Domain isolation: service names are `<domain>/<path>` (built by
 //! [`handarm_msgs::ServiceNames`]) and the iceoryx2 file prefix is `hdm.<domain>.`, so
 //! concurrent runs neither see each other nor share files in `/dev/shm`.
@@ -51,6 +55,6 @@ pub use node::{
 pub use ports::{InputKind, Publisher, Subscriber};
 pub use process::{Process, RunSummary, STATS_WINDOW, STATUS_PERIOD_NS};
 pub use realtime::{Flow, RealtimeExecutor, RtGranted, RtOptions, apply_rt};
-pub use safety::{Finite, Health, Input, NO_INPUT, RangeCheck, is_fresh};
+pub use safety::{DEFAULT_STARTUP_GRACE_NS, Finite, Health, Input, NO_INPUT, RangeCheck, is_fresh};
 pub use signals::StopFlag;
 pub use stats::{CycleStats, Summary, Window};

@@ -42,8 +42,8 @@ struct Member {
 }
 
 /// The clock master side (plant-sim).
-pub struct LockstepMaster<'rt> {
-    rt: &'rt Runtime,
+pub struct LockstepMaster {
+    rt: Runtime,
     clock: Publisher<SimClock>,
     acks: iceoryx2::port::subscriber::Subscriber<Ipc, SimAck, ()>,
     ack_event: Listener<Ipc>,
@@ -53,7 +53,7 @@ pub struct LockstepMaster<'rt> {
     timeout: Duration,
 }
 
-impl std::fmt::Debug for LockstepMaster<'_> {
+impl std::fmt::Debug for LockstepMaster {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LockstepMaster")
             .field("k", &self.k)
@@ -63,15 +63,15 @@ impl std::fmt::Debug for LockstepMaster<'_> {
     }
 }
 
-impl<'rt> LockstepMaster<'rt> {
+impl LockstepMaster {
     /// A master ticking every `dt_ns`, failing when an ack takes longer than `timeout`.
-    pub fn new(rt: &'rt Runtime, dt_ns: u64, timeout: Duration) -> Result<Self, RuntimeError> {
+    pub fn new(rt: &Runtime, dt_ns: u64, timeout: Duration) -> Result<Self, RuntimeError> {
         let names = rt.names();
         let ack_event = rt.listener(&names.sim_ack_event())?;
         let acks = rt.raw_subscriber::<SimAck>(&names.sim_ack())?;
         let clock = rt.publisher::<SimClock>(&names.sim_clock())?;
         Ok(Self {
-            rt,
+            rt: rt.clone(),
             clock,
             acks,
             ack_event,

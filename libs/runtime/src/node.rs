@@ -47,8 +47,13 @@ pub struct Cleanup {
 }
 
 /// A process's handle on its domain: the iceoryx2 node, the service names, and the factories
-/// of typed ports.
+/// of typed ports. Cloning is cheap and shares the node (single-threaded).
+#[derive(Clone)]
 pub struct Runtime {
+    inner: std::rc::Rc<Inner>,
+}
+
+struct Inner {
     names: ServiceNames,
     process: String,
     config: Config,
@@ -56,7 +61,7 @@ pub struct Runtime {
     cleanup: Cleanup,
 }
 
-impl Drop for Runtime {
+impl Drop for Inner {
     /// Drops the node; if it was the last node of the domain, also removes the domain's
     /// persistent node counter segment (`*.global_mgmt` in `/dev/shm`), so that a finished
     /// run leaves no file at all.
@@ -97,9 +102,9 @@ pub fn clean_domain(domain: &str) -> Result<Cleanup, RuntimeError> {
 impl Debug for Runtime {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Runtime")
-            .field("domain", &self.names.domain())
-            .field("process", &self.process)
-            .field("cleanup", &self.cleanup)
+            .field("domain", &self.inner.names.domain())
+            .field("process", &self.inner.process)
+            .field("cleanup", &self.inner.cleanup)
             .finish()
     }
 }
@@ -133,42 +138,44 @@ impl Runtime {
                 what: format!("{e:?}"),
             })?;
         Ok(Self {
-            names,
-            process: process.to_owned(),
-            config,
-            node: std::mem::ManuallyDrop::new(node),
-            cleanup,
+            inner: std::rc::Rc::new(Inner {
+                names,
+                process: process.to_owned(),
+                config,
+                node: std::mem::ManuallyDrop::new(node),
+                cleanup,
+            }),
         })
     }
 
     /// The service names of this domain.
     pub fn names(&self) -> &ServiceNames {
-        &self.names
+        &self.inner.names
     }
 
     /// The process name given at creation.
     pub fn process(&self) -> &str {
-        &self.process
+        &self.inner.process
     }
 
     /// What the start-up cleanup removed.
     pub fn cleanup(&self) -> Cleanup {
-        self.cleanup
+        self.inner.cleanup
     }
 
     /// The iceoryx2 config of the domain (prefix `hdm.<domain>.`).
     pub fn config(&self) -> &Config {
-        &self.config
+        &self.inner.config
     }
 
     /// The underlying iceoryx2 node (for what this API does not cover).
     pub fn node(&self) -> &Node<Ipc> {
-        &self.node
+        &self.inner.node
     }
 
     /// Removes the resources of dead nodes of the domain again (e.g. after a child died).
     pub fn cleanup_dead_nodes(&self) -> Cleanup {
-        remove_dead_nodes(&self.config)
+        remove_dead_nodes(&self.inner.config)
     }
 
     fn service<T>(
@@ -182,7 +189,8 @@ impl Runtime {
         T: Debug + ZeroCopySend + 'static,
     {
         let name = service_name(service)?;
-        self.node
+        self.inner
+            .node
             .service_builder(&name)
             .publish_subscribe::<T>()
             .enable_safe_overflow(true)
@@ -249,7 +257,8 @@ impl Runtime {
         service: &str,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, RuntimeError> {
         let name = service_name(service)?;
-        self.node
+        self.inner
+            .node
             .service_builder(&name)
             .event()
             .max_notifiers(MAX_PUBLISHERS)

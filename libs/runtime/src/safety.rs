@@ -65,6 +65,9 @@ impl Finite for SimTruth {
     }
 }
 
+/// Default start-up grace of an [`Input`] that has not been seen yet: 1 s.
+pub const DEFAULT_STARTUP_GRACE_NS: u64 = 1_000_000_000;
+
 /// Index of an input in the status `stale_mask` / `safe_input` when no input is concerned.
 pub const NO_INPUT: u32 = u32::MAX;
 
@@ -128,19 +131,21 @@ impl Health {
     }
 }
 
-/// A range check on a sample: `Err(())` trips [`SafeReason::OutOfRange`].
+/// A range check on a sample: `false` trips [`SafeReason::OutOfRange`].
 pub type RangeCheck<T> = fn(&T) -> bool;
 
 /// A subscriber guarded by a freshness bound and sample validation.
 ///
 /// Each [`read`](Self::read) returns the sample only if it is fresh (age at the tick at most
 /// `max_age_ns`), finite and in range; otherwise it trips [`Health`] (latched SAFE) and
-/// returns `None`. An input that never arrived is tolerated for `max_age_ns` after the first
-/// read, then trips [`SafeReason::MissingInput`].
+/// returns `None`. An input that never arrived is tolerated for a start-up grace after the
+/// first read ([`DEFAULT_STARTUP_GRACE_NS`], or [`with_startup_grace`](Self::with_startup_grace);
+/// processes of a run start one after the other), then trips [`SafeReason::MissingInput`].
 pub struct Input<T: Debug + ZeroCopySend + 'static> {
     sub: Subscriber<T>,
     index: u32,
     max_age_ns: u64,
+    grace_ns: u64,
     range: Option<RangeCheck<T>>,
     first_read_ns: Option<u64>,
 }
@@ -163,15 +168,27 @@ impl<T: Debug + ZeroCopySend + Stamped + Finite + Copy + 'static> Input<T> {
             sub,
             index,
             max_age_ns,
+            grace_ns: DEFAULT_STARTUP_GRACE_NS.max(max_age_ns),
             range: None,
             first_read_ns: None,
         }
+    }
+
+    /// Sets how long after the first read a never-seen input is tolerated, ns.
+    pub fn with_startup_grace(mut self, grace_ns: u64) -> Self {
+        self.grace_ns = grace_ns;
+        self
     }
 
     /// Adds a range check (e.g. joint angles within the robot description's limits).
     pub fn with_range(mut self, check: RangeCheck<T>) -> Self {
         self.range = Some(check);
         self
+    }
+
+    /// The start-up grace, ns.
+    pub fn startup_grace_ns(&self) -> u64 {
+        self.grace_ns
     }
 
     /// The freshness bound, ns.
@@ -185,7 +202,7 @@ impl<T: Debug + ZeroCopySend + Stamped + Finite + Copy + 'static> Input<T> {
         let now = tick.t_ns;
         let first = *self.first_read_ns.get_or_insert(now);
         let verdict = match self.sub.read(tick)? {
-            None if now.saturating_sub(first) > self.max_age_ns => Err(SafeReason::MissingInput),
+            None if now.saturating_sub(first) > self.grace_ns => Err(SafeReason::MissingInput),
             None => Ok(false),
             Some(v) if now.saturating_sub(v.header().stamp_ns) > self.max_age_ns => {
                 Err(SafeReason::StaleInput)

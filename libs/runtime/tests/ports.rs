@@ -158,13 +158,22 @@ fn watchdog_latches_safe_on_stale_nan_range_and_missing() {
     assert!(input.read(&lockstep(3000), &mut h).unwrap().is_none());
     assert_eq!(h.safe_reason(), Some((SafeReason::OutOfRange, 3)));
 
-    // missing: tolerated for one bound after the first read, then latched
+    // missing: tolerated for the start-up grace after the first read, then latched
     let other = rt.names().custom("never");
-    let mut input = Input::new(
-        rt.subscriber::<ArmJointState>(&other, InputKind::Sensor)
-            .unwrap(),
-        1,
-        100,
+    let sub = rt
+        .subscriber::<ArmJointState>(&other, InputKind::Sensor)
+        .unwrap();
+    let mut input = Input::new(sub, 1, 10).with_startup_grace(100);
+    assert_eq!(input.startup_grace_ns(), 100);
+    assert_eq!(
+        Input::new(
+            rt.subscriber::<ArmJointState>(&other, InputKind::Sensor)
+                .unwrap(),
+            2,
+            10
+        )
+        .startup_grace_ns(),
+        DEFAULT_STARTUP_GRACE_NS
     );
     let mut h = Health::new();
     assert!(input.read(&lockstep(0), &mut h).unwrap().is_none());

@@ -185,9 +185,11 @@ fn main() -> Result<()> {
             participants,
         } => {
             init_tracing(rt.log_format)?;
-            let stop = StopFlag::from_signals()?;
-            let runtime = Runtime::new(&rt.domain, "plant-probe")?;
+            let mut process = Process::new("plant-probe", &rt)?;
+            let stop = process.stop_flag().clone();
+            let runtime = process.runtime().clone();
             let names = runtime.names().clone();
+            let mut stats = CycleStats::new(16);
             let mut sensor = runtime.publisher::<ArmJointState>(&names.custom("probe/sensor"))?;
             let mut cmd = runtime
                 .subscriber::<ArmJointVelRef>(&names.custom("probe/cmd"), InputKind::Sensor)?;
@@ -210,6 +212,8 @@ fn main() -> Result<()> {
                     None => (0.0, 0, -1),
                 };
                 q0 += qd * tick.dt_s();
+                stats.cycles += 1;
+                process.supervise(&tick, &mut stats, tick.dt_ns)?;
                 out(format_args!(
                     "TICK {} {:016x} {stamp} {seq}",
                     tick.k,
