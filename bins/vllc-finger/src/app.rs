@@ -13,13 +13,13 @@ use std::path::PathBuf;
 use handarm_model::HandArm;
 use handarm_msgs::{FingerJointState, FingerJointVelRef, Header, TendonState};
 use handarm_runtime::{
-    Args, Flow, Input, InputKind, Process, RunSummary, RuntimeError, init_tracing,
+    Args, Flow, Input, InputKind, Process, RunSummary, Runtime, RuntimeError, init_tracing,
 };
 
 use crate::cycle::{FingerVllc, guard, run_cycle};
 use crate::hardware::{FingerHardware, REF_INPUT};
 use crate::sim::{Graced, SimFinger};
-use crate::{Config, VllcError};
+use crate::{Config, SafetyConfig, VllcError};
 
 /// Default cycle rate, Hz (DESIGN.md).
 pub const DEFAULT_RATE_HZ: f64 = 1000.0;
@@ -67,9 +67,27 @@ fn to_runtime(e: VllcError, cycle: u64) -> RuntimeError {
     }
 }
 
-/// Loads everything, then runs the finger's VLLC until a signal, the end of lockstep, or a
-/// fatal error.
+/// Loads everything, then runs the finger's VLLC on the simulated finger ([`SimFinger`])
+/// until a signal, the end of lockstep, or a fatal error.
 pub fn run(cli: &Cli) -> Result<RunSummary, VllcError> {
+    run_with(cli, |rt, finger, safety| {
+        SimFinger::new(
+            rt,
+            finger,
+            secs_to_ns(safety.sensor_max_age_s),
+            secs_to_ns(safety.startup_grace_s),
+        )
+    })
+}
+
+/// [`run`] with the backend `open` builds (on the process's runtime, for `finger`, with the
+/// safety bounds of the config): the seam where a hardware backend (issue 7) comes in. The
+/// backend is wrapped in [`guard`] (sensor checks, command limit) like any other.
+pub fn run_with<H, F>(cli: &Cli, open: F) -> Result<RunSummary, VllcError>
+where
+    H: FingerHardware,
+    F: FnOnce(&Runtime, usize, &SafetyConfig) -> Result<H, VllcError>,
+{
     init_tracing(cli.rt.log_format)?;
     let finger = cli.finger;
     if finger >= 4 {
@@ -79,18 +97,16 @@ pub fn run(cli: &Cli) -> Result<RunSummary, VllcError> {
     let model = HandArm::load(&cli.robot_urdf, &cli.robot_tendons)?;
     let mut core = FingerVllc::from_model(&model, finger, &config)?;
     let s = &config.safety;
-    let grace_ns = secs_to_ns(s.startup_grace_s);
 
     let mut process = Process::new(&process_name(finger), &cli.rt)?;
     let rt = process.runtime();
     let names = rt.names().clone();
-    let sim = SimFinger::new(rt, finger, secs_to_ns(s.sensor_max_age_s), grace_ns)?;
-    let mut hw = guard(sim, &model, finger, &config);
+    let mut hw = guard(open(rt, finger, s)?, &model, finger, &config);
     let ref_sub =
         rt.subscriber::<FingerJointVelRef>(&names.finger_joint_vel_ref(finger), InputKind::Peer)?;
     let mut refs = Graced::new(
         Input::new(ref_sub, REF_INPUT, secs_to_ns(s.ref_max_age_s)),
-        grace_ns,
+        secs_to_ns(s.startup_grace_s),
     );
     let mut joint_pub = rt.publisher::<FingerJointState>(&names.finger_joint_state(finger))?;
     let mut tendon_pub = rt.publisher::<TendonState>(&names.finger_tendon_state(finger))?;

@@ -9,7 +9,7 @@
 //! - [`cycle`]: one cycle without processes, [`FingerVllc`] (law + modes: waiting, tracking,
 //!   SAFE hold) and [`run_cycle`] (hardware stack + law).
 //! - [`config`]: the `--config` TOML ([`Config`]).
-//! - [`app`]: the process ([`Cli`], [`run`]).
+//! - [`app`]: the process ([`Cli`], [`run`]; [`run_with`] takes another backend).
 //!
 //! A motor command is a duty: the motor voltage as a fraction of the supply voltage, in
 //! [-1, 1], scaling the HS-81MG torque-speed line `tau = tau_stall (u - alpha_dot / w0)`
@@ -22,7 +22,7 @@ mod error;
 pub mod hardware;
 pub mod sim;
 
-pub use app::{Cli, DEFAULT_RATE_HZ, process_name, run};
+pub use app::{Cli, DEFAULT_RATE_HZ, process_name, run, run_with};
 pub use config::{Config, EstimatorConfig, SafetyConfig, default_gains};
 pub use cycle::{CycleOutput, FingerVllc, Guarded, Mode, guard, run_cycle};
 pub use error::VllcError;
