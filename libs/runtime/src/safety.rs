@@ -65,9 +65,6 @@ impl Finite for SimTruth {
     }
 }
 
-/// Default start-up grace of an [`Input`] that has not been seen yet: 1 s.
-pub const DEFAULT_STARTUP_GRACE_NS: u64 = 1_000_000_000;
-
 /// Index of an input in the status `stale_mask` / `safe_input` when no input is concerned.
 pub const NO_INPUT: u32 = u32::MAX;
 
@@ -139,8 +136,9 @@ pub type RangeCheck<T> = fn(&T) -> bool;
 /// Each [`read`](Self::read) returns the sample only if it is fresh (age at the tick at most
 /// `max_age_ns`), finite and in range; otherwise it trips [`Health`] (latched SAFE) and
 /// returns `None`. An input that never arrived is tolerated for a start-up grace after the
-/// first read ([`DEFAULT_STARTUP_GRACE_NS`], or [`with_startup_grace`](Self::with_startup_grace);
-/// processes of a run start one after the other), then trips [`SafeReason::MissingInput`].
+/// first read (one freshness bound unless [`with_startup_grace`](Self::with_startup_grace)
+/// sets a longer one: the processes of a run start one after the other), then trips
+/// [`SafeReason::MissingInput`].
 pub struct Input<T: Debug + ZeroCopySend + 'static> {
     sub: Subscriber<T>,
     index: u32,
@@ -168,7 +166,7 @@ impl<T: Debug + ZeroCopySend + Stamped + Finite + Copy + 'static> Input<T> {
             sub,
             index,
             max_age_ns,
-            grace_ns: DEFAULT_STARTUP_GRACE_NS.max(max_age_ns),
+            grace_ns: max_age_ns,
             range: None,
             first_read_ns: None,
         }

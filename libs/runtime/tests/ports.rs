@@ -173,7 +173,7 @@ fn watchdog_latches_safe_on_stale_nan_range_and_missing() {
             10
         )
         .startup_grace_ns(),
-        DEFAULT_STARTUP_GRACE_NS
+        10
     );
     let mut h = Health::new();
     assert!(input.read(&lockstep(0), &mut h).unwrap().is_none());

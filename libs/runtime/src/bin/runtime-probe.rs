@@ -39,6 +39,9 @@ enum Role {
         /// Freshness bound, ms.
         #[arg(long, default_value_t = 50)]
         max_age_ms: u64,
+        /// How long a never-seen input is tolerated after the first cycle, ms.
+        #[arg(long, default_value_t = 1000)]
+        startup_grace_ms: u64,
         /// Stop after this many samples (0: until a signal).
         #[arg(long, default_value_t = 0)]
         count: u64,
@@ -133,6 +136,7 @@ fn main() -> Result<()> {
         Role::Sub {
             rt,
             max_age_ms,
+            startup_grace_ms,
             count,
             exit_on_safe,
         } => {
@@ -142,7 +146,8 @@ fn main() -> Result<()> {
             let sub = p
                 .runtime()
                 .subscriber::<ArmJointState>(&names.custom("probe/data"), InputKind::Peer)?;
-            let mut input = Input::new(sub, 0, max_age_ms * 1_000_000);
+            let mut input = Input::new(sub, 0, max_age_ms * 1_000_000)
+                .with_startup_grace(startup_grace_ms * 1_000_000);
             out(format_args!("READY"));
             let mut last_seq = None;
             let mut last_stamp = 0;
