@@ -1,0 +1,65 @@
+//! The error type of the mlc-master crate.
+
+use std::path::PathBuf;
+
+/// Everything that can stop mlc-master before or while it runs a task.
+#[derive(Debug, thiserror::Error)]
+pub enum MlcMasterError {
+    /// A file could not be read or written.
+    #[error("{file}: {action}")]
+    Io {
+        /// the file
+        file: PathBuf,
+        /// what was being done ("reading the task file", ...)
+        action: &'static str,
+        /// the cause
+        source: std::io::Error,
+    },
+    /// The task file is not valid TOML or does not match the schema.
+    #[error("{file}: {context}")]
+    Parse {
+        /// the task file
+        file: PathBuf,
+        /// where in the file ("top level", "phase 3 (lift)")
+        context: String,
+        /// the parser's message
+        source: Box<toml::de::Error>,
+    },
+    /// A phase has a `kind` this sequencer does not know.
+    #[error(
+        "{file}: phase {index} ({name}): unknown phase kind \"{kind}\" (expected one of {expected})"
+    )]
+    UnknownPhaseKind {
+        /// the task file
+        file: PathBuf,
+        /// phase index, from 0
+        index: usize,
+        /// the phase's name, or its kind if unnamed
+        name: String,
+        /// the kind given
+        kind: String,
+        /// the kinds known
+        expected: &'static str,
+    },
+    /// A value is out of range or the phases are in an impossible order.
+    #[error("{file}: {context}: {field}: {reason}")]
+    Invalid {
+        /// the task file
+        file: PathBuf,
+        /// "top level" or "phase 3 (lift)"
+        context: String,
+        /// the field
+        field: &'static str,
+        /// what is wrong
+        reason: String,
+    },
+    /// The control law refused its configuration.
+    #[error("MLC law")]
+    Control(#[from] handarm_control::ControlError),
+    /// The runtime failed (ports, executor).
+    #[error("runtime")]
+    Runtime(#[from] handarm_runtime::RuntimeError),
+    /// The summary could not be serialized.
+    #[error("summary JSON")]
+    Json(#[from] serde_json::Error),
+}

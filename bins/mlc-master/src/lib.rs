@@ -1,0 +1,322 @@
+//! `mlc-master`: the middle-level controller (MLC) of the thesis (Section 4.1, (4.1)-(4.32))
+//! and the task sequencer of Section 5.2, as one process. Robot-independent and
+//! task-dependent (Section 3.1): it knows the task file, not the robot.
+//!
+//! Every cycle (100 Hz by default) it reads `arm/palm_state` (palm pose in frame 0, from
+//! llc-arm) and `finger/<i>/tip_state` (fingertip contact points, palm frame, from
+//! llc-finger i), all "peer" inputs, and publishes `arm/palm_goal` (p' and its twist),
+//! `finger/<i>/tip_ref` for every finger, and `task/state` (phase, `grasp_closed`, object
+//! reference and estimate, error, gains).
+//!
+//! - Until every input has arrived it publishes only `task/state` (hand open); the inputs
+//!   trip SAFE if still missing after the start-up grace.
+//! - SAFE (stale/NaN/out-of-range input, estop) is latched: the last palm goal and
+//!   fingertip refs are republished with zero velocity and the task does not advance; the
+//!   phase timeout still runs, so the run ends (exit 3) instead of hanging.
+//! - On Done it publishes `task/state` Done, writes `<run-dir>/mlc-master.json` and exits 0;
+//!   a failed phase writes the summary with the failure and exits 3.
+//!
+//! Modules: [`task`] (the task file), [`traj`] (smooth paths), [`sequencer`] (the pure
+//! phase logic, unit-tested in a kinematic loop), [`summary`] (the JSON).
+
+mod error;
+pub mod sequencer;
+pub mod summary;
+pub mod task;
+pub mod traj;
+
+use std::path::PathBuf;
+
+use handarm_msgs::codes::SafeReason;
+use handarm_msgs::{
+    FINGERS, FingertipRef, FingertipState, Header, PalmGoal, PalmState, Pose, Stamped, TaskState,
+    Twist,
+};
+use handarm_runtime::{
+    Args, Finite, Flow, Health, Input, InputKind, Process, Publisher, Runtime, RuntimeError, Tick,
+};
+use iceoryx2::prelude::ZeroCopySend;
+use nalgebra::{Isometry3, Vector3};
+
+pub use error::MlcMasterError;
+pub use sequencer::{SeqInput, SeqOutput, Sequencer, StateReport, Status};
+pub use summary::Summary;
+pub use task::Task;
+
+/// Process name: `status/mlc-master`, lockstep participant `mlc-master`.
+pub const PROCESS_NAME: &str = "mlc-master";
+/// Default cycle rate, Hz (DESIGN.md).
+pub const DEFAULT_RATE_HZ: f64 = 100.0;
+/// Exit code of a failed task (phase timeout, SAFE, law error).
+pub const EXIT_TASK_FAILED: u8 = 3;
+/// Input index of `arm/palm_state` in `status` (`stale_mask`, `safe_input`).
+pub const PALM_STATE: u32 = 0;
+/// Input index of `finger/<i>/tip_state`: `TIP_STATE + i`.
+pub const TIP_STATE: u32 = 1;
+
+/// `--feed-forward on|off`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum OnOff {
+    /// feed-forward of q_a_dot on
+    On,
+    /// off: the thesis law and its ramp error
+    Off,
+}
+
+/// The command line of `mlc-master`.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(
+    name = "mlc-master",
+    about = "Middle-level controller and task sequencer (thesis (4.1)-(4.32), Section 5.2)"
+)]
+pub struct Cli {
+    /// The shared runtime arguments (`--domain`, `--clock`, `--rate`, ...).
+    #[command(flatten)]
+    pub rt: Args,
+    /// The task file (TOML, see `tasks/thesis.toml`).
+    #[arg(long)]
+    pub task: PathBuf,
+    /// Run folder: `mlc-master.json` goes there.
+    #[arg(long)]
+    pub run_dir: PathBuf,
+    /// Override the task file's feed-forward switch.
+    #[arg(long, value_enum)]
+    pub feed_forward: Option<OnOff>,
+    /// Freshness bound of every input, ms of the run's clock (5 periods of the 500 Hz LLCs).
+    #[arg(long, default_value_t = 10)]
+    pub max_age_ms: u64,
+    /// Start-up grace before a missing input trips SAFE, ms of the run's clock.
+    #[arg(long, default_value_t = 2000)]
+    pub startup_grace_ms: u64,
+}
+
+/// How the run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// every phase converged; summary written
+    Done(Summary),
+    /// a phase failed; summary written
+    Failed(Summary),
+    /// stopped by a signal (or the lockstep master) before the end; no summary
+    Stopped,
+}
+
+/// An [`Input`] that, until its first sample, only waits (up to a start-up grace).
+struct Guarded<T: std::fmt::Debug + ZeroCopySend + 'static> {
+    input: Input<T>,
+    index: u32,
+    grace_ns: u64,
+    started_ns: Option<u64>,
+    arrived: bool,
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Stamped + Finite + Copy + 'static> Guarded<T> {
+    fn read(&mut self, tick: &Tick, health: &mut Health) -> Result<Option<T>, RuntimeError> {
+        if !self.arrived {
+            let start = *self.started_ns.get_or_insert(tick.t_ns);
+            if self.input.subscriber().read(tick)?.is_none() {
+                if tick.t_ns.saturating_sub(start) > self.grace_ns {
+                    health.trip(SafeReason::MissingInput, self.index);
+                }
+                return Ok(None);
+            }
+            self.arrived = true;
+        }
+        Ok(self.input.read(tick, health)?.copied())
+    }
+}
+
+/// A palm state with a usable quaternion (norm within 10 % of 1).
+pub fn palm_in_range(p: &PalmState) -> bool {
+    let n = p.pose.orientation.iter().map(|x| x * x).sum::<f64>().sqrt();
+    (0.9..=1.1).contains(&n)
+}
+
+/// mlc-master's ports and sequencer: [`MlcMaster::cycle`] is what the runtime runs.
+pub struct MlcMaster {
+    seq: Sequencer,
+    palm: Guarded<PalmState>,
+    tips: [Guarded<FingertipState>; FINGERS],
+    palm_goal: Publisher<PalmGoal>,
+    tip_ref: [Publisher<FingertipRef>; FINGERS],
+    task_state: Publisher<TaskState>,
+    first_ns: Option<u64>,
+    published_goals: bool,
+}
+
+impl std::fmt::Debug for MlcMaster {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MlcMaster")
+            .field("status", &self.seq.status())
+            .field("phase", &self.seq.phase_index())
+            .finish()
+    }
+}
+
+impl MlcMaster {
+    /// Opens the ports on `rt`.
+    pub fn new(
+        rt: &Runtime,
+        seq: Sequencer,
+        max_age_ns: u64,
+        grace_ns: u64,
+    ) -> Result<Self, RuntimeError> {
+        let n = rt.names().clone();
+        let palm = rt.subscriber::<PalmState>(&n.arm_palm_state(), InputKind::Peer)?;
+        let mut tips = Vec::with_capacity(FINGERS);
+        let mut refs = Vec::with_capacity(FINGERS);
+        for i in 0..FINGERS {
+            let s = rt.subscriber::<FingertipState>(&n.finger_tip_state(i), InputKind::Peer)?;
+            tips.push(Guarded {
+                input: Input::new(s, TIP_STATE + i as u32, max_age_ns),
+                index: TIP_STATE + i as u32,
+                grace_ns,
+                started_ns: None,
+                arrived: false,
+            });
+            refs.push(rt.publisher::<FingertipRef>(&n.finger_tip_ref(i))?);
+        }
+        let tips: [Guarded<FingertipState>; FINGERS] = tips
+            .try_into()
+            .unwrap_or_else(|_| unreachable!("FINGERS inputs built"));
+        let tip_ref: [Publisher<FingertipRef>; FINGERS] = refs
+            .try_into()
+            .unwrap_or_else(|_| unreachable!("FINGERS publishers built"));
+        Ok(Self {
+            seq,
+            palm: Guarded {
+                input: Input::new(palm, PALM_STATE, max_age_ns).with_range(palm_in_range),
+                index: PALM_STATE,
+                grace_ns,
+                started_ns: None,
+                arrived: false,
+            },
+            tips,
+            palm_goal: rt.publisher::<PalmGoal>(&n.arm_palm_goal())?,
+            tip_ref,
+            task_state: rt.publisher::<TaskState>(&n.task_state())?,
+            first_ns: None,
+            published_goals: false,
+        })
+    }
+
+    /// The sequencer.
+    pub fn sequencer(&self) -> &Sequencer {
+        &self.seq
+    }
+
+    /// One cycle: read, step (or freeze when SAFE), publish; [`Flow::Stop`] once the task
+    /// is Done or Failed (after publishing that state).
+    pub fn cycle(&mut self, tick: &Tick, health: &mut Health) -> Result<Flow, RuntimeError> {
+        let first = *self.first_ns.get_or_insert(tick.t_ns);
+        let t = (tick.t_ns - first) as f64 * 1e-9;
+        let palm = self.palm.read(tick, health)?;
+        let mut tips = [None; FINGERS];
+        for (i, g) in self.tips.iter_mut().enumerate() {
+            tips[i] = g.read(tick, health)?;
+        }
+        let out = if health.is_safe() {
+            Some(self.seq.freeze(t)).filter(|_| self.seq.started())
+        } else if let (Some(p), true) = (palm, tips.iter().all(Option::is_some)) {
+            let input = SeqInput {
+                palm: Isometry3::from(&p.pose),
+                tips: std::array::from_fn(|i| {
+                    tips[i]
+                        .map(|s| s.position_vec())
+                        .unwrap_or_else(Vector3::zeros)
+                }),
+            };
+            Some(self.seq.step(t, tick.dt_s(), &input))
+        } else if self.seq.started() {
+            // an input not delivered this cycle but not yet stale: hold the goals
+            Some(self.seq.freeze(t))
+        } else {
+            None
+        };
+        match out {
+            Some(o) => {
+                self.publish_goals(tick, &o)?;
+                self.publish_state(tick, &o.state)?;
+            }
+            None => {
+                let w = self.seq.waiting_state();
+                self.publish_state(tick, &w)?;
+            }
+        }
+        Ok(match self.seq.status() {
+            Status::Running => Flow::Continue,
+            Status::Done | Status::Failed => Flow::Stop,
+        })
+    }
+
+    fn publish_goals(&mut self, tick: &Tick, o: &SeqOutput) -> Result<(), RuntimeError> {
+        self.palm_goal.publish_at(
+            tick,
+            PalmGoal {
+                header: Header::default(),
+                pose: Pose::from(&o.palm_goal),
+                twist: Twist::from(&o.palm_twist),
+            },
+        )?;
+        for (i, p) in self.tip_ref.iter_mut().enumerate() {
+            p.publish_at(
+                tick,
+                FingertipRef::new(Header::default(), i as u32, &o.tip_ref[i], &o.tip_vel[i]),
+            )?;
+        }
+        self.published_goals = true;
+        Ok(())
+    }
+
+    fn publish_state(&mut self, tick: &Tick, s: &StateReport) -> Result<(), RuntimeError> {
+        self.task_state.publish_at(
+            tick,
+            TaskState {
+                header: Header::default(),
+                phase_index: s.phase_index,
+                phase_kind: s.phase.code(),
+                grasp_closed: s.grasp_closed.map(u32::from),
+                phase_time: s.phase_time,
+                object_ref: Pose::from(&s.object_ref),
+                object_est: Pose::from(&s.object_est),
+                error: s.error.into(),
+                gains: s.gains,
+            },
+        )?;
+        Ok(())
+    }
+}
+
+/// What `main` does: load the task, join the domain, run the task to its end (or until a
+/// signal), write the summary.
+pub fn run(cli: &Cli) -> Result<Outcome, MlcMasterError> {
+    handarm_runtime::init_tracing(cli.rt.log_format)?;
+    let task = Task::load(&cli.task)?;
+    let ff = cli.feed_forward.map(|f| f == OnOff::On);
+    let seq = Sequencer::new(task, ff)?;
+    let mut process = Process::new(PROCESS_NAME, &cli.rt)?;
+    let ms = 1_000_000;
+    let mut mlc = MlcMaster::new(
+        process.runtime(),
+        seq,
+        cli.max_age_ms * ms,
+        cli.startup_grace_ms * ms,
+    )?;
+    let rate = cli.rt.rate_or(DEFAULT_RATE_HZ);
+    tracing::info!(rate_hz = rate, clock = ?cli.rt.clock, domain = %cli.rt.domain,
+        feed_forward = mlc.sequencer().feed_forward(), "mlc-master running");
+    let summary = process.run(rate, |tick, health| mlc.cycle(tick, health))?;
+    tracing::info!(cycles = summary.cycles, safe = ?summary.safe, status = ?mlc.sequencer().status(), "mlc-master stopped");
+    let s = mlc.sequencer().summary();
+    Ok(match mlc.sequencer().status() {
+        Status::Done => {
+            s.write(&cli.run_dir)?;
+            Outcome::Done(s)
+        }
+        Status::Failed => {
+            s.write(&cli.run_dir)?;
+            Outcome::Failed(s)
+        }
+        Status::Running => Outcome::Stopped,
+    })
+}
