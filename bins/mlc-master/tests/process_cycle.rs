@@ -1,0 +1,196 @@
+//! The process cycle through real ports in one process: the test publishes palm and
+//! fingertip states with chosen stamps, runs [`MlcMaster::cycle`] on hand-made ticks and
+//! reads the goals, refs and task state. Covers the wait for the first inputs, the outputs,
+//! SAFE on a NaN input (frozen goals with zero velocity, the task does not advance), and
+//! estop-like latches through `Health`.
+
+mod common;
+
+use common::*;
+use handarm_mlc_master::{MlcMaster, SeqInput, Sequencer, TIP_STATE};
+use handarm_msgs::codes::{SafeReason, TaskPhase};
+use handarm_msgs::{FingertipRef, FingertipState, Header, PalmGoal, PalmState, Pose, TaskState};
+use handarm_runtime::{ClockMode, Flow, Health, InputKind, Publisher, Runtime, Subscriber, Tick};
+
+const MS: u64 = 1_000_000;
+
+struct Rig {
+    mlc: MlcMaster,
+    health: Health,
+    palm: Publisher<PalmState>,
+    tips: Vec<Publisher<FingertipState>>,
+    goal: Subscriber<PalmGoal>,
+    refs: Vec<Subscriber<FingertipRef>>,
+    state: Subscriber<TaskState>,
+    _rt: Runtime,
+}
+
+impl Rig {
+    fn new(test: &str) -> Self {
+        let rt = Runtime::new(&format!("t{}mlc{test}", std::process::id()), "test").unwrap();
+        let seq = Sequencer::new(thesis_task(), None).unwrap();
+        let mlc = MlcMaster::new(&rt, seq, 10 * MS, 200 * MS).unwrap();
+        let n = rt.names().clone();
+        Self {
+            mlc,
+            health: Health::new(),
+            palm: rt.publisher(&n.arm_palm_state()).unwrap(),
+            tips: (0..4)
+                .map(|i| rt.publisher(&n.finger_tip_state(i)).unwrap())
+                .collect(),
+            goal: rt
+                .subscriber(&n.arm_palm_goal(), InputKind::Sensor)
+                .unwrap(),
+            refs: (0..4)
+                .map(|i| {
+                    rt.subscriber(&n.finger_tip_ref(i), InputKind::Sensor)
+                        .unwrap()
+                })
+                .collect(),
+            state: rt.subscriber(&n.task_state(), InputKind::Sensor).unwrap(),
+            _rt: rt,
+        }
+    }
+
+    fn feed(&mut self, stamp: u64, x: &SeqInput) {
+        self.palm
+            .publish(
+                stamp,
+                PalmState {
+                    header: Header::default(),
+                    pose: Pose::from(&x.palm),
+                    twist: Default::default(),
+                },
+            )
+            .unwrap();
+        for (i, p) in self.tips.iter_mut().enumerate() {
+            p.publish(
+                stamp,
+                FingertipState::new(Header::default(), i as u32, &x.tips[i]),
+            )
+            .unwrap();
+        }
+    }
+
+    fn cycle(
+        &mut self,
+        k: u64,
+        t_ns: u64,
+    ) -> (Option<PalmGoal>, Vec<Option<FingertipRef>>, TaskState) {
+        let tick = Tick {
+            k,
+            t_ns,
+            dt_ns: 10 * MS,
+            mode: ClockMode::Realtime,
+        };
+        assert_eq!(
+            self.mlc.cycle(&tick, &mut self.health).unwrap(),
+            Flow::Continue
+        );
+        let g = self
+            .goal
+            .latest()
+            .unwrap()
+            .copied()
+            .filter(|g| g.header.stamp_ns == t_ns);
+        let r = self
+            .refs
+            .iter_mut()
+            .map(|s| {
+                s.latest()
+                    .unwrap()
+                    .copied()
+                    .filter(|r| r.header.stamp_ns == t_ns)
+            })
+            .collect();
+        let s = *self
+            .state
+            .latest()
+            .unwrap()
+            .expect("task/state every cycle");
+        assert_eq!(s.header.stamp_ns, t_ns);
+        (g, r, s)
+    }
+}
+
+#[test]
+fn waits_for_inputs_then_runs_and_a_nan_freezes_the_goals() {
+    let mut r = Rig::new("nan");
+    let x0 = initial_state();
+    // no inputs yet: only task/state, hand open, not SAFE (grace)
+    let (g, refs, s) = r.cycle(0, 100 * MS);
+    assert!(g.is_none() && refs.iter().all(Option::is_none));
+    assert_eq!(s.phase_kind, TaskPhase::Approach.code());
+    assert_eq!(s.grasp_closed, [0; 4]);
+    assert!(!r.health.is_safe());
+    // inputs: the approach starts, goals go out for every finger
+    let mut t = 110 * MS;
+    let mut last_goal = None;
+    for k in 1..50 {
+        r.feed(t - MS, &x0);
+        let (g, refs, s) = r.cycle(k, t);
+        let g = g.expect("palm goal every cycle");
+        assert!(
+            refs.iter()
+                .enumerate()
+                .all(|(i, f)| f.is_some_and(|f| f.finger == i as u32))
+        );
+        assert_eq!(s.phase_kind, TaskPhase::Approach.code());
+        last_goal = Some(g);
+        t += 10 * MS;
+    }
+    let moving = last_goal.unwrap();
+    let v: f64 = moving
+        .twist
+        .linear
+        .iter()
+        .map(|x| x * x)
+        .sum::<f64>()
+        .sqrt();
+    assert!(v > 1e-3, "the palm goal moves during the approach: {v} m/s");
+    // NaN in a fingertip: SAFE, goals frozen with zero velocity, the task does not advance
+    let mut bad = x0;
+    bad.tips[2].y = f64::NAN;
+    r.feed(t - MS, &bad);
+    let (g, refs, s) = r.cycle(50, t);
+    assert_eq!(
+        r.health.safe_reason(),
+        Some((SafeReason::NonFinite, TIP_STATE + 2))
+    );
+    let g = g.expect("frozen goal republished");
+    assert_eq!(g.twist.linear, [0.0; 3]);
+    assert_eq!(g.twist.angular, [0.0; 3]);
+    assert!(
+        refs.iter()
+            .all(|f| f.is_some_and(|f| f.velocity == [0.0; 3]))
+    );
+    let phase_time = s.phase_time;
+    for k in 51..60 {
+        t += 10 * MS;
+        r.feed(t - MS, &x0);
+        let (g2, _, s2) = r.cycle(k, t);
+        assert_eq!(g2.unwrap().pose, g.pose, "latched: the goal stays frozen");
+        assert_eq!(s2.phase_time, phase_time);
+        assert_eq!(s2.phase_kind, TaskPhase::Approach.code());
+    }
+}
+
+#[test]
+fn a_stale_palm_state_latches_safe() {
+    let mut r = Rig::new("stale");
+    let x0 = initial_state();
+    r.feed(MS, &x0);
+    r.cycle(0, 2 * MS);
+    assert!(!r.health.is_safe());
+    // tips keep coming, the palm does not
+    for (i, p) in r.tips.iter_mut().enumerate() {
+        p.publish(
+            20 * MS,
+            FingertipState::new(Header::default(), i as u32, &x0.tips[i]),
+        )
+        .unwrap();
+    }
+    let (g, _, _) = r.cycle(1, 21 * MS);
+    assert_eq!(r.health.safe_reason(), Some((SafeReason::StaleInput, 0)));
+    assert!(g.is_some_and(|g| g.twist.linear == [0.0; 3]));
+}

@@ -1,0 +1,176 @@
+//! The task file: the shipped one agrees with the scene, bad files fail with messages naming
+//! the file, the phase and the field, and an unknown phase kind fails at once naming it
+//! (also through the binary, before it joins any domain).
+
+mod common;
+
+use common::*;
+use handarm_mlc_master::{MlcMasterError, Task};
+use std::path::Path;
+
+fn close(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12)
+}
+
+#[test]
+fn shipped_task_agrees_with_the_scene() {
+    let t = thesis_task();
+    assert!(close(
+        &t.object.position,
+        &scene_floats(&["object", "position"])
+    ));
+    assert!(close(&t.object.rpy, &scene_floats(&["object", "rpy"])));
+    assert!(close(&t.object.size, &scene_floats(&["object", "size"])));
+    assert!(close(
+        &t.support.position,
+        &scene_floats(&["support", "position"])
+    ));
+    assert!(close(&[t.support.yaw], &scene_floats(&["support", "yaw"])));
+    assert!(close(&t.support.size, &scene_floats(&["support", "size"])));
+    // the place target rests on the support top
+    let top = t.support.position[2] + t.support.size[2] / 2.0;
+    let target = t.support_target(0.0);
+    assert!((target.translation.z - (top + t.object.size[2] / 2.0)).abs() < 1e-12);
+    // the squeeze holds the box: normal forces from the plant's contact stiffness, in
+    // equilibrium where the box stands, friction against the weight with margin 1.5
+    let k = scene_floats(&["contact", "fingertip_stiffness"])[0];
+    let mass = scene_floats(&["object", "mass"])[0];
+    let mu = scene_floats(&["object", "mu"])[0];
+    let g = scene_floats(&["sim", "gravity"])[2].abs();
+    let [st, si, sm] = t.hand.squeeze;
+    assert!(
+        (st - (si + sm)).abs() < 1e-12,
+        "thumb squeeze balances index + middle"
+    );
+    let normal = k * (st + si + sm);
+    assert!(
+        mu * normal > 1.5 * mass * g,
+        "mu N = {} vs weight {}",
+        mu * normal,
+        mass * g
+    );
+    // the weakest contact (index or middle) carries a third of the weight inside its cone
+    assert!(mu * k * si > 1.2 * mass * g / 3.0);
+    // the contact engages before the squeeze point: capture distance is outside the surface
+    assert!(scene_floats(&["contact", "capture_distance"])[0] > 0.0);
+}
+
+fn err(text: &str) -> String {
+    let e = Task::from_toml_str(text, Path::new("tasks/bad.toml")).unwrap_err();
+    format!("{:#}", anyhow::Error::from(e))
+}
+
+fn shipped_text() -> String {
+    std::fs::read_to_string(root().join("tasks/thesis.toml")).unwrap()
+}
+
+#[test]
+fn unknown_phase_kind_is_named() {
+    let text = shipped_text()
+        .replace("name = \"rotate_back\"", "name = \"wobble\"")
+        .replace(
+            "kind = \"manipulate\"\nname = \"wobble\"",
+            "kind = \"wiggle\"\nname = \"wobble\"",
+        );
+    let e = Task::from_toml_str(&text, Path::new("tasks/bad.toml")).unwrap_err();
+    assert!(
+        matches!(&e, MlcMasterError::UnknownPhaseKind { index: 4, kind, name, .. } if kind == "wiggle" && name == "wobble"),
+        "{e:?}"
+    );
+    let msg = e.to_string();
+    assert!(
+        msg.contains("tasks/bad.toml")
+            && msg.contains("phase 4 (wobble)")
+            && msg.contains("\"wiggle\""),
+        "{msg}"
+    );
+    assert!(msg.contains("approach, close"), "{msg}");
+}
+
+#[test]
+fn unknown_field_names_file_phase_and_field() {
+    let text = shipped_text().replace("name = \"lift\"", "name = \"lift\"\nsped = 0.1");
+    let msg = err(&text);
+    assert!(
+        msg.contains("tasks/bad.toml: phase 2 (lift)") && msg.contains("sped"),
+        "{msg}"
+    );
+    let text = shipped_text().replace("[support]", "[support]\ncolour = \"blue\"");
+    let msg = err(&text);
+    assert!(msg.contains("top level") && msg.contains("colour"), "{msg}");
+}
+
+#[test]
+fn bad_values_and_orders_are_named() {
+    let text = shipped_text().replace("speed = 0.005", "speed = -0.005");
+    let msg = err(&text);
+    assert!(
+        msg.contains("phase 6 (set_down)") && msg.contains("speed"),
+        "{msg}"
+    );
+    // manipulate before close
+    let text = shipped_text().replacen("kind = \"close\"", "kind = \"release\"", 1);
+    let msg = err(&text);
+    assert!(
+        msg.contains("phase 1 (release)") && msg.contains("closed grasp"),
+        "{msg}"
+    );
+    // a contact point off the box surface
+    let text = shipped_text().replace("[0.03, -0.0125, 0.0],", "[0.02, -0.0125, 0.0],");
+    let msg = err(&text);
+    assert!(
+        msg.contains("hand.contacts") && msg.contains("finger 1"),
+        "{msg}"
+    );
+    // a missing timeout
+    let text = shipped_text().replace("timeout = 6.0\npos_tol = 0.001", "pos_tol = 0.001");
+    let msg = err(&text);
+    assert!(
+        msg.contains("phase 6 (set_down)") && msg.contains("timeout"),
+        "{msg}"
+    );
+    // gains out of range
+    let text = shipped_text().replace(
+        "gamma_h = 1.0, gamma_a = 3.0",
+        "gamma_h = -1.0, gamma_a = 3.0",
+    );
+    let msg = err(&text);
+    assert!(
+        msg.contains("phase 3 (rotate)") && msg.contains("gains"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn the_binary_fails_at_once_on_an_unknown_phase() {
+    let dir = std::env::temp_dir().join(format!("mlc-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("bad.toml");
+    std::fs::write(
+        &file,
+        shipped_text().replace("kind = \"home\"", "kind = \"dance\""),
+    )
+    .unwrap();
+    let started = std::time::Instant::now();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mlc-master"))
+        .args([
+            "--domain",
+            &format!("mlcbad{}", std::process::id()),
+            "--task",
+        ])
+        .arg(&file)
+        .arg("--run-dir")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        stderr.contains("unknown phase kind \"dance\"") && stderr.contains("bad.toml"),
+        "{stderr}"
+    );
+    assert!(started.elapsed() < std::time::Duration::from_secs(5));
+    assert!(!dir.join("mlc-master.json").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
