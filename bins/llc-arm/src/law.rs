@@ -373,3 +373,90 @@ mod tests {
         assert!(out.palm.is_some());
     }
 }
+
+#[cfg(test)]
+mod props {
+    use super::*;
+    use handarm_msgs::{Header, Pose, Twist};
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config as PropConfig, RngAlgorithm, RngSeed};
+
+    fn config(seed: u64) -> PropConfig {
+        PropConfig {
+            cases: 256,
+            failure_persistence: None,
+            rng_algorithm: RngAlgorithm::ChaCha,
+            rng_seed: RngSeed::Fixed(seed),
+            ..PropConfig::default()
+        }
+    }
+
+    /// A fraction of a joint's range, often within a few mrad of either limit (where the
+    /// position guard matters).
+    fn fraction() -> impl Strategy<Value = f64> {
+        prop_oneof![0.0..=1.0f64, 0.0..0.003f64, 0.997..=1.0f64]
+    }
+
+    /// A point of [lower, upper] of each joint, by fractions in [0, 1].
+    fn within(limits: &[JointLimit; 6], f: &[f64]) -> Vector6<f64> {
+        Vector6::from_fn(|i, _| limits[i].lower + f[i] * (limits[i].upper - limits[i].lower))
+    }
+
+    /// The shipped robot, parsed once for all cases.
+    fn shipped() -> &'static HandArm {
+        static MODEL: std::sync::OnceLock<HandArm> = std::sync::OnceLock::new();
+        MODEL.get_or_init(|| HandArm::load_shipped().unwrap())
+    }
+
+    proptest! {
+        #![proptest_config(config(0x0001_1ca4))]
+
+        /// Whatever the posture, goal and goal twist: every command is within the velocity
+        /// limits, and one period of it keeps each joint within its position limits.
+        #[test]
+        fn commands_respect_every_limit(
+            fq in prop::collection::vec(fraction(), 6),
+            fg in prop::collection::vec(0.0..=1.0f64, 6),
+            twist in prop::collection::vec(-2.0..2.0f64, 6),
+        ) {
+            let m = shipped();
+            let core = ArmCore::new(m, &Config::default()).unwrap();
+            let lim = *m.arm.limits();
+            let q = within(&lim, &fq);
+            let goal = PalmGoal {
+                header: Header::default(),
+                pose: Pose::from(&m.palm_chain().fk(&within(&lim, &fg))),
+                twist: Twist::from(Vector6::from_column_slice(&twist)),
+            };
+            let mut h = Health::new();
+            let out = core.step(
+                &ArmInputs { joints: Some(ArmJointState::new(Header::default(), &q, &Vector6::zeros())), goal: Some(goal) },
+                2e-3,
+                &mut h,
+            );
+            prop_assert!(!h.is_safe());
+            for i in 0..6 {
+                prop_assert!(out.vel_ref[i].abs() <= lim[i].velocity * (1.0 + 1e-12));
+                let next = q[i] + out.vel_ref[i] * 2e-3;
+                prop_assert!(next <= lim[i].upper + 1e-12 && next >= lim[i].lower - 1e-12);
+            }
+        }
+
+        /// The position guard only shrinks components and never flips their sign.
+        #[test]
+        fn position_guard_only_shrinks(
+            fq in prop::collection::vec(-0.1..=1.1f64, 6),
+            qd in prop::collection::vec(-5.0..5.0f64, 6),
+        ) {
+            let lim = *shipped().arm.limits();
+            let q = within(&lim, &fq);
+            let raw = Vector6::from_column_slice(&qd);
+            let mut v = raw;
+            guard_position_limits(&mut v, &q, &lim, 2e-3);
+            for i in 0..6 {
+                prop_assert!(v[i].abs() <= raw[i].abs());
+                prop_assert!(v[i] * raw[i] >= 0.0);
+            }
+        }
+    }
+}

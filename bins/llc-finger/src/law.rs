@@ -418,3 +418,74 @@ mod tests {
         assert_eq!((qd[0], qd[2], qd[3]), (0.5, -0.5, 0.2));
     }
 }
+
+#[cfg(test)]
+mod props {
+    use super::*;
+    use handarm_msgs::Header;
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config as PropConfig, RngAlgorithm, RngSeed};
+
+    fn config(seed: u64) -> PropConfig {
+        PropConfig {
+            cases: 256,
+            failure_persistence: None,
+            rng_algorithm: RngAlgorithm::ChaCha,
+            rng_seed: RngSeed::Fixed(seed),
+            ..PropConfig::default()
+        }
+    }
+
+    /// A fraction of a joint's range, often within a few mrad of either limit (where the
+    /// position guard matters).
+    fn fraction() -> impl Strategy<Value = f64> {
+        prop_oneof![0.0..=1.0f64, 0.0..0.003f64, 0.997..=1.0f64]
+    }
+
+    /// A point of [lower, upper] of each joint, by fractions in [0, 1].
+    fn within(limits: &[JointLimit; 4], f: &[f64]) -> FingerVector {
+        FingerVector::from_fn(|i, _| limits[i].lower + f[i] * (limits[i].upper - limits[i].lower))
+    }
+
+    /// The shipped robot, parsed once for all cases.
+    fn shipped() -> &'static HandArm {
+        static MODEL: std::sync::OnceLock<HandArm> = std::sync::OnceLock::new();
+        MODEL.get_or_init(|| HandArm::load_shipped().unwrap())
+    }
+
+    proptest! {
+        #![proptest_config(config(0x0001_1cf1))]
+
+        /// Whatever the finger, posture and ref (up to 5 cm away, up to 0.5 m/s): every
+        /// command is within the velocity limits, and one period of it keeps each joint
+        /// within its position limits.
+        #[test]
+        fn commands_respect_every_limit(
+            finger in 0usize..4,
+            fq in prop::collection::vec(fraction(), 4),
+            dx in prop::collection::vec(-0.05..0.05f64, 3),
+            v in prop::collection::vec(-0.5..0.5f64, 3),
+        ) {
+            let m = shipped();
+            let core = FingerCore::new(m, finger, &Config::default()).unwrap();
+            let lim = *m.fingers[finger].limits();
+            let q = within(&lim, &fq);
+            let (x, _) = core.tip_kinematics(&q);
+            let r = FingertipRef::new(
+                Header::default(),
+                finger as u32,
+                &(x + Vector3::from_column_slice(&dx)),
+                &Vector3::from_column_slice(&v),
+            );
+            let js = FingerJointState::new(Header::default(), finger as u32, &q, &FingerVector::zeros());
+            let mut h = Health::new();
+            let out = core.step(&FingerInputs { joints: Some(js), tip_ref: Some(r) }, 2e-3, &mut h);
+            prop_assert!(!h.is_safe());
+            for i in 0..4 {
+                prop_assert!(out.vel_ref[i].abs() <= lim[i].velocity * (1.0 + 1e-12));
+                let next = q[i] + out.vel_ref[i] * 2e-3;
+                prop_assert!(next <= lim[i].upper + 1e-12 && next >= lim[i].lower - 1e-12);
+            }
+        }
+    }
+}
