@@ -48,4 +48,59 @@ pub enum PlantError {
         /// the pivot value
         pivot: f64,
     },
+    /// The robot description could not be loaded.
+    #[error("cannot load the robot description")]
+    RobotLoad(#[from] handarm_model::ModelError),
+    /// The process plumbing (iceoryx2, lockstep, signals) failed.
+    #[error("runtime")]
+    Runtime(#[from] handarm_runtime::RuntimeError),
+    /// The scene's tick rate and the command line disagree.
+    #[error(
+        "scene {scene}: [sim] tick_hz = {scene_hz} but {flag} is {given_hz} Hz: they must agree"
+    )]
+    TickRate {
+        /// the scene file
+        scene: PathBuf,
+        /// `[sim] tick_hz`
+        scene_hz: u32,
+        /// the command-line flag, `--tick-rate` or `--rate`
+        flag: &'static str,
+        /// its value
+        given_hz: f64,
+    },
+    /// A command-line value is out of range.
+    #[error("argument {flag} = {value}: {reason}")]
+    Argument {
+        /// the flag
+        flag: &'static str,
+        /// the value as given
+        value: String,
+        /// what is wrong with it
+        reason: &'static str,
+    },
+    /// The expected lockstep participants did not all register in time.
+    #[error(
+        "lockstep: {registered} of {expected} participants registered within {timeout_ms} ms (registered: {names:?}, missing: {missing:?})"
+    )]
+    Registration {
+        /// how many were expected
+        expected: usize,
+        /// how many registered
+        registered: usize,
+        /// the names that registered
+        names: Vec<String>,
+        /// the expected names that did not register (with `--expect`)
+        missing: Vec<String>,
+        /// how long plant-sim waited
+        timeout_ms: u64,
+    },
+    /// The run summary could not be written.
+    #[error("cannot write the run summary {path}")]
+    SummaryWrite {
+        /// the file
+        path: PathBuf,
+        /// the I/O error
+        #[source]
+        source: std::io::Error,
+    },
 }

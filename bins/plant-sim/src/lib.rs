@@ -11,7 +11,8 @@
 //! factorization, integrator), [`fast_tree`] (mass matrix and bias of the model's tree),
 //! [`finger`] (motors and tendons, (4.60)-(4.65)), [`servo`] (the PUMA velocity servo),
 //! [`object`] (the box (2.9), table and support), [`contact`] (fingertip contacts,
-//! (2.108)-(2.119)), [`scene`] (scene files), [`noise`] (seeded sensor noise).
+//! (2.108)-(2.119)), [`scene`] (scene files), [`noise`] (seeded sensor noise), [`process`]
+//! (the `plant-sim` process: topics, both clock modes, watchdogs, `plant-sim.json`).
 
 // Index loops over joints, tendons and motors read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
@@ -24,6 +25,7 @@ pub mod finger;
 pub mod noise;
 pub mod object;
 pub mod plant;
+pub mod process;
 pub mod scene;
 pub mod servo;
 

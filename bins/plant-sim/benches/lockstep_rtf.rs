@@ -1,0 +1,117 @@
+//! Real-time factor of `plant-sim` in lockstep (issue 5): the full thesis scene, controllers
+//! replaced by one participant that acks every 1 ms tick (with a small closed-loop command),
+//! for 5 s simulated. Also printed, for comparison: plant-sim alone in lockstep (no
+//! participant: publishing and clock without waits), and the bare `Plant` in this process
+//! (no I/O at all: the ceiling). Target >= 20x.
+//!
+//! `CARGO_TARGET_DIR=... cargo bench -p handarm-plant --bench lockstep_rtf`
+
+#![allow(missing_docs)]
+
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use std::time::{Duration, Instant};
+
+use common::{Domain, Participant, PlantSim, participate, thesis_scene};
+use handarm_model::HandArm;
+use handarm_plant::{Plant, PlantInputs, Scene};
+
+const SIM_S: f64 = 5.0;
+
+fn plant_log_rtf(log: &str) -> f64 {
+    log.lines()
+        .filter(|l| l.contains("lockstep run ended"))
+        .find_map(|l| {
+            let i = l.find("rtf=")? + 4;
+            l[i..].split_whitespace().next()?.parse().ok()
+        })
+        .unwrap_or(f64::NAN)
+}
+
+fn with_participant(round: usize) -> (f64, f64) {
+    let domain = Domain::new(&format!("rtf{round}"));
+    let dur = SIM_S.to_string();
+    let mut sim = PlantSim::spawn(
+        &domain.0,
+        &thesis_scene(),
+        &[
+            "--clock",
+            "lockstep",
+            "--tick-rate",
+            "1000",
+            "--participants",
+            "1",
+            "--duration",
+            &dur,
+        ],
+    );
+    let seen = participate(
+        &domain.0,
+        "rtf-ctl",
+        Participant {
+            ticks: None,
+            bye: true,
+            control: true,
+            timeout: Duration::from_secs(2),
+        },
+    );
+    let (status, log) = sim.wait(Duration::from_secs(60));
+    assert!(status.success(), "{log}");
+    assert_eq!(seen.ticks.len() as f64, SIM_S * 1000.0);
+    // the participant's wall time includes its final clock timeout only after the last ack
+    (SIM_S / seen.wall.as_secs_f64(), plant_log_rtf(&log))
+}
+
+fn alone() -> f64 {
+    let domain = Domain::new("rtf-alone");
+    let dur = SIM_S.to_string();
+    let mut sim = PlantSim::spawn(
+        &domain.0,
+        &thesis_scene(),
+        &[
+            "--clock",
+            "lockstep",
+            "--tick-rate",
+            "1000",
+            "--participants",
+            "0",
+            "--duration",
+            &dur,
+        ],
+    );
+    let (status, log) = sim.wait(Duration::from_secs(60));
+    assert!(status.success(), "{log}");
+    plant_log_rtf(&log)
+}
+
+fn bare() -> f64 {
+    let model = HandArm::load_shipped().unwrap();
+    let scene = Scene::load(&thesis_scene()).unwrap();
+    let mut plant = Plant::new(&model, &scene).unwrap();
+    let inputs = PlantInputs::default();
+    let t = Instant::now();
+    for _ in 0..(SIM_S * 1000.0) as usize {
+        plant.tick(&inputs).unwrap();
+    }
+    SIM_S / t.elapsed().as_secs_f64()
+}
+
+fn main() {
+    // `cargo test --benches` runs bench binaries with no `--bench`: keep that quick.
+    if !std::env::args().any(|a| a == "--bench") {
+        println!("lockstep_rtf: run with `cargo bench` to measure");
+        return;
+    }
+    let b = bare();
+    println!("bare Plant::tick in-process, 1 ms ticks:            RTF {b:6.2}x");
+    let a = alone();
+    println!("plant-sim lockstep, no participant (plant-sim log):  RTF {a:6.2}x");
+    for round in 0..3 {
+        let (p, l) = with_participant(round);
+        println!(
+            "plant-sim lockstep + 1 acking participant, round {round}: RTF {p:6.2}x (participant), {l:6.2}x (plant-sim log)"
+        );
+    }
+    println!("target >= 20x");
+}
