@@ -23,8 +23,9 @@ fn plant_log_rtf(log: &str) -> f64 {
     log.lines()
         .filter(|l| l.contains("lockstep run ended"))
         .find_map(|l| {
-            let i = l.find("rtf=")? + 4;
-            l[i..].split_whitespace().next()?.parse().ok()
+            let i = l.find("\"rtf\":")? + 6;
+            let end = l[i..].find([',', '}'])?;
+            l[i..i + end].parse().ok()
         })
         .unwrap_or(f64::NAN)
 }
@@ -44,6 +45,8 @@ fn with_participant(round: usize) -> (f64, f64) {
             "1",
             "--duration",
             &dur,
+            "--log-format",
+            "json",
         ],
     );
     let seen = participate(
@@ -59,7 +62,7 @@ fn with_participant(round: usize) -> (f64, f64) {
     let (status, log) = sim.wait(Duration::from_secs(60));
     assert!(status.success(), "{log}");
     assert_eq!(seen.ticks.len() as f64, SIM_S * 1000.0);
-    // the participant's wall time includes its final clock timeout only after the last ack
+    // the participant's wall time: from its first tick to its last ack
     (SIM_S / seen.wall.as_secs_f64(), plant_log_rtf(&log))
 }
 
@@ -78,6 +81,8 @@ fn alone() -> f64 {
             "0",
             "--duration",
             &dur,
+            "--log-format",
+            "json",
         ],
     );
     let (status, log) = sim.wait(Duration::from_secs(60));

@@ -185,6 +185,7 @@ pub fn participate(domain: &str, name: &str, how: Participant) -> Seen {
         ..Default::default()
     };
     let mut first: Option<Instant> = None;
+    let mut last_ack = Instant::now();
     loop {
         if how.ticks.is_some_and(|n| seen.ticks.len() as u64 >= n) {
             break;
@@ -217,9 +218,10 @@ pub fn participate(domain: &str, name: &str, how: Participant) -> Seen {
             motor.publish_at(&tick, m).unwrap();
         }
         part.ack(&clock).unwrap();
+        last_ack = Instant::now();
         seen.ticks.push(clock.tick);
     }
-    seen.wall = first.map_or(Duration::ZERO, |f| f.elapsed());
+    seen.wall = first.map_or(Duration::ZERO, |f| last_ack - f);
     if how.bye {
         part.bye().unwrap();
     } else {
