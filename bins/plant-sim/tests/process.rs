@@ -103,12 +103,7 @@ fn lockstep_run(tag: &str, ticks: u64) -> (String, Vec<u64>) {
     let seen = participate(
         &domain.0,
         "test-ctl",
-        Participant {
-            ticks: Some(ticks),
-            bye: true,
-            control: true,
-            timeout: Duration::from_secs(10),
-        },
+        Participant::acking(Some(ticks), Duration::from_secs(10)),
     );
     let (status, err) = sim.wait(Duration::from_secs(10));
     assert!(status.success(), "plant-sim exit {status}: {err}");
@@ -130,7 +125,7 @@ fn lockstep_advances_exactly_the_acked_ticks_and_repeats_byte_for_byte() {
         "{a}"
     );
     // the participant's commands moved the arm (the closed loop ran)
-    assert!(json["max_arm_qdot_ratio"].as_f64().unwrap() > 0.01, "{a}");
+    assert!(json["max_arm_qdot_ratio"].as_f64().unwrap() > 0.1, "{a}");
     assert_eq!(a, b, "two lockstep runs differ");
 }
 
@@ -157,10 +152,9 @@ fn a_participant_that_stops_acking_is_a_fault_naming_it() {
             &d,
             "stuck-ctl",
             Participant {
-                ticks: Some(50),
                 bye: false,
                 control: false,
-                timeout: Duration::from_secs(3),
+                ..Participant::acking(Some(50), Duration::from_secs(3))
             },
         )
     });
@@ -212,4 +206,83 @@ fn a_tick_rate_mismatch_fails_at_once_naming_both() {
         "{err}"
     );
     assert!(started.elapsed() < Duration::from_secs(3));
+}
+
+fn lockstep_args(run_dir: &str) -> Vec<String> {
+    [
+        "--clock",
+        "lockstep",
+        "--tick-rate",
+        "1000",
+        "--participants",
+        "1",
+        "--run-dir",
+        run_dir,
+        "--log-format",
+        "json",
+    ]
+    .map(String::from)
+    .to_vec()
+}
+
+#[test]
+fn a_nan_arm_command_is_not_applied_and_is_counted() {
+    let domain = Domain::new("nan");
+    let dir = Scratch::new(&domain);
+    let args = lockstep_args(&dir.0.display().to_string());
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let mut sim = PlantSim::spawn(&domain.0, &thesis_scene(), &args);
+    let seen = participate(
+        &domain.0,
+        "nan-ctl",
+        Participant {
+            nan_arm: true,
+            ..Participant::acking(Some(200), Duration::from_secs(10))
+        },
+    );
+    assert_eq!(seen.ticks.len(), 200);
+    let (status, err) = sim.wait(Duration::from_secs(10));
+    assert!(status.success(), "{err}");
+    // every sample had a NaN: counted, and the servo held zero velocity: the arm moves only
+    // by the servo's start transient (about 0.018 of a limit with no command at all, see
+    // the log of a run without participants), where the same commands without the NaN
+    // reach > 0.1 (the lockstep test)
+    assert!(err.contains("\"non_finite\":200"), "{err}");
+    let json: serde_json::Value = serde_json::from_str(&dir.summary()).unwrap();
+    let ratio = json["max_arm_qdot_ratio"].as_f64().unwrap();
+    assert!(ratio < 0.03, "arm moved: {ratio}");
+}
+
+#[test]
+fn task_done_freezes_the_simulation_until_sigterm() {
+    let domain = Domain::new("done");
+    let dir = Scratch::new(&domain);
+    let args = lockstep_args(&dir.0.display().to_string());
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let mut sim = PlantSim::spawn(&domain.0, &thesis_scene(), &args);
+    let seen = participate(
+        &domain.0,
+        "mlc-ctl",
+        Participant {
+            done_at: Some(120),
+            bye: false,
+            // after Done no tick may come: the participant's clock timeout ends it
+            ..Participant::acking(None, Duration::from_millis(800))
+        },
+    );
+    assert_eq!(
+        seen.ticks,
+        (0..=120).collect::<Vec<_>>(),
+        "ticks after Done"
+    );
+    assert!(
+        sim.child.as_mut().unwrap().try_wait().unwrap().is_none(),
+        "plant-sim exited by itself"
+    );
+    sim.term();
+    let (status, err) = sim.wait(Duration::from_secs(5));
+    assert!(status.success(), "{err}");
+    let json: serde_json::Value = serde_json::from_str(&dir.summary()).unwrap();
+    // tick 120 (the Done one) was integrated, then the clock held
+    assert_eq!(json["ticks"].as_u64(), Some(121));
 }

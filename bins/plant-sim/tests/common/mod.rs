@@ -8,7 +8,8 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
-use handarm_msgs::{ArmJointState, ArmJointVelRef, MotorCmd};
+use handarm_msgs::codes::TaskPhase;
+use handarm_msgs::{ArmJointState, ArmJointVelRef, MotorCmd, TaskState};
 use handarm_runtime::{InputKind, LockstepParticipant, Runtime, RuntimeError, StopFlag};
 
 /// A domain no other test uses; its iceoryx2 files are removed on drop (declare it first).
@@ -149,6 +150,24 @@ pub struct Participant {
     pub control: bool,
     /// wall-clock timeout for a tick
     pub timeout: Duration,
+    /// with `control`: a NaN in every arm joint velocity command
+    pub nan_arm: bool,
+    /// publish `task/state` every tick, phase `Done` from this tick on
+    pub done_at: Option<u64>,
+}
+
+impl Participant {
+    /// Acks `ticks` ticks with closed-loop commands, then says bye.
+    pub fn acking(ticks: Option<u64>, timeout: Duration) -> Self {
+        Self {
+            ticks,
+            bye: true,
+            control: true,
+            timeout,
+            nan_arm: false,
+            done_at: None,
+        }
+    }
 }
 
 /// What the participant saw.
@@ -178,6 +197,7 @@ pub fn participate(domain: &str, name: &str, how: Participant) -> Seen {
     let mut motor = rt
         .publisher::<MotorCmd>(&names.hw_finger_motor_cmd(1))
         .unwrap();
+    let mut task = rt.publisher::<TaskState>(&names.task_state()).unwrap();
     let mut part = LockstepParticipant::new(&rt, 1, how.timeout).expect("participant");
     let stop = StopFlag::new();
     let mut seen = Seen {
@@ -209,6 +229,9 @@ pub fn participate(domain: &str, name: &str, how: Participant) -> Seen {
             // a smooth joint-velocity wave, with feedback on q so the run is a closed loop
             c.q_dot_ref[0] = 0.3 * (6.0 * t).sin() - 0.5 * q[0];
             c.q_dot_ref[4] = -0.2 * (4.0 * t).sin();
+            if how.nan_arm {
+                c.q_dot_ref[2] = f64::NAN;
+            }
             arm.publish_at(&tick, c).unwrap();
             let mut m = MotorCmd {
                 finger: 1,
@@ -216,6 +239,19 @@ pub fn participate(domain: &str, name: &str, how: Participant) -> Seen {
             };
             m.voltage[1] = 0.05 * (10.0 * t).sin();
             motor.publish_at(&tick, m).unwrap();
+        }
+        if let Some(done) = how.done_at {
+            let phase = if clock.tick >= done {
+                TaskPhase::Done
+            } else {
+                TaskPhase::Manipulate
+            };
+            let state = TaskState {
+                phase_kind: phase.code(),
+                grasp_closed: [1, 1, 1, 0],
+                ..Default::default()
+            };
+            task.publish_at(&tick, state).unwrap();
         }
         part.ack(&clock).unwrap();
         last_ack = Instant::now();
