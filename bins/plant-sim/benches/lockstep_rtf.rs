@@ -52,12 +52,7 @@ fn with_participant(round: usize) -> (f64, f64) {
     let seen = participate(
         &domain.0,
         "rtf-ctl",
-        Participant {
-            ticks: None,
-            bye: true,
-            control: true,
-            timeout: Duration::from_secs(2),
-        },
+        Participant::acking(None, Duration::from_secs(2)),
     );
     let (status, log) = sim.wait(Duration::from_secs(60));
     assert!(status.success(), "{log}");
