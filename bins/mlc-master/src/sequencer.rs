@@ -333,6 +333,16 @@ impl Sequencer {
         self.tip_ref = tip_ref;
         let pos_err = out.error.fixed_rows::<3>(0).norm();
         let rot_err = out.error.fixed_rows::<3>(3).norm();
+        if (tau / dt).round() as u64 % 25 == 0 {
+            tracing::debug!(
+                tau,
+                pos_err,
+                rot_err,
+                est = ?out.object.translation.vector.as_slice(),
+                tips = ?input.tips.map(|x| [x.x, x.y, x.z]),
+                "coordinated"
+            );
+        }
         // segment statistics
         if tau >= TRACKING_SETTLE_S {
             self.seg.max_pos = self.seg.max_pos.max(pos_err);

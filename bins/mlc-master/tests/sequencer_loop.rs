@@ -114,3 +114,28 @@ fn summary_json_is_byte_identical_for_identical_runs() {
     assert!(v["segments"][0]["steady_pos_err_m"].is_number());
     assert!(v["distance_rms_m"].is_number());
 }
+
+#[test]
+fn lagging_llcs_still_complete_within_the_bounds() {
+    // LLC position gains of 20/s (arm) and 30/s (fingers): the convergence conditions and
+    // timeouts of the shipped task leave room for the lower levels' lag
+    let r = run_lagged(thesis_task(), None, 20.0, 30.0, 120.0);
+    let s = r.seq.summary();
+    eprintln!("{}", s.to_json().unwrap());
+    assert_eq!(r.seq.status(), Status::Done, "{:?}", s.failure);
+    for seg in &s.segments {
+        assert!(seg.max_pos_err_m < 3e-3, "{seg:?}");
+        assert!(seg.max_rot_err_rad < 0.03, "{seg:?}");
+    }
+    assert!(s.distance_rms_m.unwrap() < 1e-3);
+    // and feed-forward off still shows the ramp error of the thesis, within 20 %
+    let off = run_lagged(thesis_task(), Some(false), 20.0, 30.0, 120.0)
+        .seq
+        .summary();
+    let lift = &off.segments[0];
+    let expected = lift.speed_mps / lift.gamma_sum;
+    assert!(
+        (lift.steady_pos_err_m / expected - 1.0).abs() < 0.2,
+        "{lift:?} expected {expected}"
+    );
+}

@@ -60,8 +60,23 @@ fn err(text: &str) -> String {
     format!("{:#}", anyhow::Error::from(e))
 }
 
-fn shipped_text() -> String {
-    std::fs::read_to_string(root().join("tasks/thesis.toml")).unwrap()
+fn shipped_text() -> Shipped {
+    Shipped(std::fs::read_to_string(root().join("tasks/thesis.toml")).unwrap())
+}
+
+/// The shipped task text; edits must find what they replace (so a test cannot pass on an
+/// edit that silently did nothing).
+struct Shipped(String);
+
+impl Shipped {
+    fn replace(&self, from: &str, to: &str) -> String {
+        assert!(self.0.contains(from), "the shipped task has no {from:?}");
+        self.0.replace(from, to)
+    }
+    fn replacen(&self, from: &str, to: &str, n: usize) -> String {
+        assert!(self.0.contains(from), "the shipped task has no {from:?}");
+        self.0.replacen(from, to, n)
+    }
 }
 
 #[test]
@@ -123,7 +138,7 @@ fn bad_values_and_orders_are_named() {
         "{msg}"
     );
     // a missing timeout
-    let text = shipped_text().replace("timeout = 6.0\npos_tol = 0.001", "pos_tol = 0.001");
+    let text = shipped_text().replace("timeout = 10.0\npos_tol = 0.001", "pos_tol = 0.001");
     let msg = err(&text);
     assert!(
         msg.contains("phase 6 (set_down)") && msg.contains("timeout"),

@@ -98,3 +98,50 @@ pub(crate) fn run(task: Task, ff: Option<bool>, stuck_palm: bool, t_max: f64) ->
         max_palm_speed,
     }
 }
+
+/// The loop with lagging LLCs: five 2 ms substeps per MLC period, in which the palm follows
+/// p' (brought forward by its twist) with a proportional gain `k_arm` plus the twist as
+/// feed-forward, and each fingertip its ref likewise with `k_finger` (like the LLC laws
+/// (4.53)-(4.59) with ideal joint servos).
+pub(crate) fn run_lagged(
+    task: Task,
+    ff: Option<bool>,
+    k_arm: f64,
+    k_finger: f64,
+    t_max: f64,
+) -> Run {
+    let mut seq = Sequencer::new(task, ff).unwrap();
+    let mut x = initial_state();
+    let mut k = 0u64;
+    let mut t = 0.0;
+    let sub = 5;
+    let h = DT / sub as f64;
+    let mut max_palm_speed: f64 = 0.0;
+    while seq.status() == Status::Running && t < t_max {
+        let out = seq.step(t, DT, &x);
+        for j in 0..sub {
+            let age = j as f64 * h;
+            let goal = integrate_pose(&out.palm_goal, &out.palm_twist, age);
+            let dp = goal.translation.vector - x.palm.translation.vector;
+            let dr = (goal.rotation * x.palm.rotation.inverse()).scaled_axis();
+            let v = out.palm_twist.fixed_rows::<3>(0) + dp * k_arm;
+            let w = out.palm_twist.fixed_rows::<3>(3) + dr * k_arm;
+            let tw = nalgebra::Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z);
+            max_palm_speed = max_palm_speed.max(v.norm());
+            x.palm = integrate_pose(&x.palm, &tw, h);
+            for i in 0..4 {
+                let r = out.tip_ref[i] + out.tip_vel[i] * age;
+                x.tips[i] += (out.tip_vel[i] + (r - x.tips[i]) * k_finger) * h;
+            }
+        }
+        k += 1;
+        t = k as f64 * DT;
+    }
+    Run {
+        seq,
+        end_t: t,
+        palm: x.palm,
+        tips: x.tips,
+        max_palm_speed,
+    }
+}
