@@ -333,7 +333,7 @@ impl Sequencer {
         self.tip_ref = tip_ref;
         let pos_err = out.error.fixed_rows::<3>(0).norm();
         let rot_err = out.error.fixed_rows::<3>(3).norm();
-        if (tau / dt).round() as u64 % 25 == 0 {
+        if ((tau / dt).round() as u64).is_multiple_of(25) {
             tracing::debug!(
                 tau,
                 pos_err,
