@@ -204,7 +204,11 @@ impl Process {
             }
         };
         self.state = ProcessState::Stopping;
-        let now = crate::clock::monotonic_ns();
+        // Stamp in the run's time base: just after the last status (lockstep) or now.
+        let now = match self.args.clock {
+            ClockMode::Realtime => crate::clock::monotonic_ns(),
+            ClockMode::Lockstep => self.last_status_ns.map_or(0, |t| t + 1),
+        };
         self.publish_status(now, period_ns, &mut CycleStats::new(1), summary.cycles)?;
         Ok(summary)
     }

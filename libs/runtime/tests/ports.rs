@@ -195,3 +195,50 @@ fn layout_mismatch_is_refused() {
         .unwrap_err();
     assert!(matches!(e, RuntimeError::Service { .. }), "{e}");
 }
+
+#[test]
+fn status_goes_out_at_10_hz_and_reports_stopping() {
+    use handarm_msgs::ProcessStatus;
+    use handarm_msgs::codes::ProcessState;
+    let d = unique_domain("status");
+    let mut p = Process::new("status-test", &Args::with_domain(&d)).unwrap();
+    let names = p.runtime().names().clone();
+    let mut status = p
+        .runtime()
+        .subscriber::<ProcessStatus>(&names.status("status-test"), InputKind::Sensor)
+        .unwrap();
+    let mut seen: Vec<ProcessStatus> = Vec::new();
+    let mut t0 = None;
+    let summary = p
+        .run(1000.0, |tick, _| {
+            let start = *t0.get_or_insert(tick.t_ns);
+            if let Some(s) = status.latest()?
+                && seen.last().is_none_or(|l| l.header.seq != s.header.seq)
+            {
+                seen.push(*s);
+            }
+            Ok(if tick.t_ns - start >= 350_000_000 {
+                Flow::Stop
+            } else {
+                Flow::Continue
+            })
+        })
+        .unwrap();
+    // 0, ~100, ~200, ~300 ms (the status of the last cycle is read by nobody in the loop)
+    assert!(
+        (3..=4).contains(&seen.len()),
+        "{} status samples in 350 ms",
+        seen.len()
+    );
+    assert!(seen.iter().all(|s| s.state == ProcessState::Running.code()));
+    assert_eq!(seen[0].process.as_str(), "status-test");
+    for w in seen.windows(2) {
+        let dt = w[1].header.stamp_ns - w[0].header.stamp_ns;
+        assert!(dt >= 100_000_000, "status {dt} ns after the previous one");
+    }
+    assert!(seen[1].lateness_max_ns >= seen[1].lateness_p99_ns);
+    assert!(seen[1].period_p50_ns > 0 && seen[1].compute_max_ns > 0);
+    let last = *status.latest().unwrap().unwrap();
+    assert_eq!(last.state, ProcessState::Stopping.code());
+    assert_eq!(last.cycle_count, summary.cycles);
+}
