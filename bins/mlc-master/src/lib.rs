@@ -233,6 +233,16 @@ impl MlcMaster {
         } else {
             None
         };
+        // The cycle that ends the task already reports it (Done / Failed), so that the
+        // last task/state sample says how the task ended.
+        let out = out.map(|mut o| {
+            match self.seq.status() {
+                Status::Done => o.state.phase = handarm_msgs::codes::TaskPhase::Done,
+                Status::Failed => o.state.phase = handarm_msgs::codes::TaskPhase::Failed,
+                Status::Running => {}
+            }
+            o
+        });
         match out {
             Some(o) => {
                 self.publish_goals(tick, &o)?;

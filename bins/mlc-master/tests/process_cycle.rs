@@ -194,3 +194,38 @@ fn a_stale_palm_state_latches_safe() {
     assert_eq!(r.health.safe_reason(), Some((SafeReason::StaleInput, 0)));
     assert!(g.is_some_and(|g| g.twist.linear == [0.0; 3]));
 }
+
+#[test]
+fn a_timeout_ends_the_run_with_task_state_failed() {
+    let mut r = Rig::new("timeout");
+    let x0 = initial_state();
+    let mut t = 10 * MS;
+    let mut k = 0;
+    // the arm never moves: the approach times out after 8 s of the run's clock
+    let flow = loop {
+        r.feed(t - MS, &x0);
+        let tick = Tick {
+            k,
+            t_ns: t,
+            dt_ns: 10 * MS,
+            mode: ClockMode::Realtime,
+        };
+        let flow = r.mlc.cycle(&tick, &mut r.health).unwrap();
+        if flow == Flow::Stop || k > 2000 {
+            break flow;
+        }
+        k += 1;
+        t += 10 * MS;
+    };
+    assert_eq!(flow, Flow::Stop);
+    assert!((800..=802).contains(&k), "stopped at cycle {k}");
+    let s = *r.state.latest().unwrap().unwrap();
+    assert_eq!(s.header.stamp_ns, t);
+    assert_eq!(s.phase_kind, TaskPhase::Failed.code());
+    let f = r.mlc.sequencer().summary().failure.unwrap();
+    assert_eq!(
+        (f.phase.as_str(), f.reason.as_str()),
+        ("approach", "timeout")
+    );
+    assert!(!r.health.is_safe());
+}
