@@ -726,9 +726,12 @@ fn run_lockstep(
         let started = monotonic_ns();
         shell.publish(tick.t_ns)?;
         master.step()?;
-        if had_participants && master.participants().is_empty() {
+        // A bye reaches this port no later than the master's: once one is seen, check
+        // whether everyone left (only then: `participants` allocates).
+        let last_bye = byes.drain()?;
+        if had_participants && last_bye.is_some() && master.participants().is_empty() {
             // Everyone left. Tick k counts only if the last leaver served it.
-            if byes.drain()?.is_some_and(|last| last >= tick.k) {
+            if last_bye.is_some_and(|last| last >= tick.k) {
                 shell.read_commands(&tick)?;
                 shell.advance()?;
             }
@@ -739,7 +742,6 @@ fn run_lockstep(
         stats.compute.record(monotonic_ns() - started);
         stats.cycles += 1;
         p.supervise(&tick, &mut stats, tick_ns)?;
-        byes.drain()?;
     };
     let secs = wall.elapsed().as_secs_f64();
     let sim = shell.plant().time();
