@@ -1,6 +1,8 @@
 //! tracing-subscriber set-up: filter from `RUST_LOG` (default `info`), text or JSON lines on
 //! stderr. iceoryx2 logs through `tracing` too (workspace feature), so its messages land here.
 
+use std::io::IsTerminal;
+
 use crate::{LogFormat, RuntimeError};
 use tracing_subscriber::EnvFilter;
 
@@ -13,6 +15,8 @@ pub fn init_tracing(format: LogFormat) -> Result<(), RuntimeError> {
         })?;
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
+        // Colour codes only for a person at a terminal; the launcher's log files stay plain.
+        .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr);
     let result = match format {
         LogFormat::Text => builder.try_init(),
