@@ -36,6 +36,27 @@ impl Default for Pose {
     }
 }
 
+impl Pose {
+    /// A pose from a position, m, and a rotation.
+    pub fn from_parts(position: &Vector3<f64>, rotation: &UnitQuaternion<f64>) -> Self {
+        let q = rotation.quaternion().coords; // nalgebra stores [i, j, k, w]
+        Self {
+            position: (*position).into(),
+            orientation: [q.x, q.y, q.z, q.w],
+        }
+    }
+
+    /// The position, m.
+    pub fn position_vec(&self) -> Vector3<f64> {
+        Vector3::from(self.position)
+    }
+
+    /// The rotation (renormalized).
+    pub fn rotation(&self) -> UnitQuaternion<f64> {
+        UnitQuaternion::from(self)
+    }
+}
+
 impl From<&Isometry3<f64>> for Pose {
     fn from(iso: &Isometry3<f64>) -> Self {
         let t = iso.translation.vector;
@@ -209,6 +230,20 @@ mod tests {
         // scalar last on the wire
         assert!((p.orientation[3] - iso.rotation.quaternion().w).abs() < 1e-15);
         assert!((p.orientation[0] - iso.rotation.quaternion().i).abs() < 1e-15);
+    }
+
+    #[test]
+    fn pose_from_parts_matches_isometry() {
+        let r = UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1);
+        let t = Vector3::new(1.0, 2.0, 3.0);
+        let p = Pose::from_parts(&t, &r);
+        assert_eq!(p, Pose::from(Isometry3::from_parts(t.into(), r)));
+        assert_eq!(p.position_vec(), t);
+        assert!(p.rotation().angle_to(&r) < 1e-12);
+        // a drifted quaternion still gives a unit rotation
+        let mut drifted = p;
+        drifted.orientation.iter_mut().for_each(|c| *c *= 1.01);
+        assert!(drifted.rotation().angle_to(&r) < 1e-12);
     }
 
     #[test]
