@@ -12,6 +12,34 @@
 //! runs one cycle with the [`Tick`] of k (inputs picked by [`InputKind`](crate::InputKind)),
 //! publishes outputs stamped t_k, acks k; says bye on an orderly exit.
 //!
+//! A master's loop (plant-sim), with its status through [`Process::supervise`]:
+//!
+//! ```no_run
+//! # fn main() -> Result<(), handarm_runtime::RuntimeError> {
+//! use handarm_msgs::{ArmJointState, ArmJointVelRef};
+//! use handarm_runtime::*;
+//! let args = Args::with_domain("handarm");
+//! let mut p = Process::new("plant-sim", &args)?;
+//! let rt = p.runtime().clone();
+//! let mut sensors = rt.publisher::<ArmJointState>(&rt.names().arm_joint_state())?;
+//! let mut cmds = rt.subscriber::<ArmJointVelRef>(&rt.names().arm_joint_vel_ref(), InputKind::Sensor)?;
+//! let mut master = LockstepMaster::new(&rt, args.tick_ns(), args.lockstep_timeout())?;
+//! master.wait_for(&["llc-arm"], args.lockstep_timeout(), p.stop_flag())?;
+//! let mut stats = CycleStats::new(16);
+//! while !p.stop_flag().is_set() {
+//!     let tick = master.tick();
+//!     sensors.publish_at(&tick, ArmJointState::default())?; // sensors stamped t_k
+//!     master.step()?;                                       // clock k, acks of tick k
+//!     let _cmd = cmds.read(&tick)?;                         // commands stamped <= t_k
+//!     // ... integrate to t_(k+1) ...
+//!     stats.cycles += 1;
+//!     p.supervise(&tick, &mut stats, tick.dt_ns)?;
+//! }
+//! # Ok(()) }
+//! ```
+//!
+//! [`Process::supervise`]: crate::Process::supervise
+//!
 //! Why it is deterministic: at tick k every sample a participant may use is already in its
 //! port (sensors went out before the clock; peer samples stamped before t_k were acked before
 //! tick k began), and samples that may or may not have arrived yet (peers' t_k outputs) are
