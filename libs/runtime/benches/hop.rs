@@ -15,7 +15,9 @@ use std::time::{Duration, Instant};
 
 const ROUNDS: usize = 6;
 const TRIPS_PER_ROUND: usize = 1000;
-const WAKES_PER_ROUND: usize = 500;
+/// Lateness rounds: short, many, alternating, so that both loops see the same machine load.
+const LATENESS_ROUNDS: usize = 40;
+const WAKES_PER_ROUND: usize = 100;
 
 struct Echo(Child);
 
@@ -160,13 +162,13 @@ fn hop_bench() {
 
 fn lateness_bench() {
     let period = 1_000_000u64;
-    let mut exec = Vec::with_capacity(ROUNDS * WAKES_PER_ROUND);
-    let mut bare = Vec::with_capacity(ROUNDS * WAKES_PER_ROUND);
+    let mut exec = Vec::with_capacity(LATENESS_ROUNDS * WAKES_PER_ROUND);
+    let mut bare = Vec::with_capacity(LATENESS_ROUNDS * WAKES_PER_ROUND);
     let stop = StopFlag::new();
     // Timer slack: the executor asks for 1 ns on its thread; give the bare loop the same.
     // SAFETY: plain prctl on the calling thread.
     unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong) };
-    for round in 0..ROUNDS {
+    for round in 0..LATENESS_ROUNDS {
         // alternate the order, so that neither loop always runs right after the other
         for bare_now in [round % 2 == 0, round % 2 != 0] {
             if bare_now {
