@@ -723,9 +723,12 @@ fn run_lockstep(
             continue;
         }
         let tick = master.tick();
+        // compute = publishing + reading + integrating, not the wait for the acks
         let started = monotonic_ns();
         shell.publish(tick.t_ns)?;
+        let published = monotonic_ns();
         master.step()?;
+        let acked = monotonic_ns();
         // A bye reaches this port no later than the master's: once one is seen, check
         // whether everyone left (only then: `participants` allocates).
         let last_bye = byes.drain()?;
@@ -739,7 +742,9 @@ fn run_lockstep(
         }
         shell.read_commands(&tick)?;
         shell.advance()?;
-        stats.compute.record(monotonic_ns() - started);
+        stats
+            .compute
+            .record(published - started + (monotonic_ns() - acked));
         stats.cycles += 1;
         p.supervise(&tick, &mut stats, tick_ns)?;
     };

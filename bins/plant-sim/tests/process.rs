@@ -7,6 +7,7 @@ mod common;
 use std::time::{Duration, Instant};
 
 use common::{Domain, Participant, PlantSim, Scratch, participate, thesis_scene};
+use handarm_msgs::codes::TaskPhase;
 use handarm_msgs::{ArmJointState, FingerSensors};
 use handarm_runtime::{InputKind, Runtime};
 
@@ -285,4 +286,48 @@ fn task_done_freezes_the_simulation_until_sigterm() {
     let json: serde_json::Value = serde_json::from_str(&dir.summary()).unwrap();
     // tick 120 (the Done one) was integrated, then the clock held
     assert_eq!(json["ticks"].as_u64(), Some(121));
+}
+
+#[test]
+fn task_failed_freezes_the_clock_while_another_participant_waits() {
+    let domain = Domain::new("failed");
+    let dir = Scratch::new(&domain);
+    let mut args = lockstep_args(&dir.0.display().to_string());
+    args[5] = "2".into(); // --participants 2
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let mut sim = PlantSim::spawn(&domain.0, &thesis_scene(), &args);
+    let d = domain.0.clone();
+    // a controller that would go on acking for ever, and an MLC that fails at tick 100
+    // and leaves (as mlc-master does on a phase timeout)
+    let other = std::thread::spawn(move || {
+        participate(
+            &d,
+            "other-ctl",
+            Participant {
+                control: false,
+                ..Participant::acking(None, Duration::from_millis(1000))
+            },
+        )
+    });
+    let mlc = participate(
+        &domain.0,
+        "mlc-ctl",
+        Participant {
+            done_at: Some(100),
+            end_phase: TaskPhase::Failed,
+            ..Participant::acking(Some(101), Duration::from_secs(10))
+        },
+    );
+    let other = other.join().unwrap();
+    assert_eq!(mlc.ticks.len(), 101);
+    assert_eq!(
+        other.ticks,
+        (0..=100).collect::<Vec<_>>(),
+        "ticks after Failed"
+    );
+    sim.term();
+    let (status, err) = sim.wait(Duration::from_secs(5));
+    assert!(status.success(), "{err}");
+    let json: serde_json::Value = serde_json::from_str(&dir.summary()).unwrap();
+    assert_eq!(json["ticks"].as_u64(), Some(101));
 }

@@ -154,6 +154,8 @@ pub struct Participant {
     pub nan_arm: bool,
     /// publish `task/state` every tick, phase `Done` from this tick on
     pub done_at: Option<u64>,
+    /// the phase published from `done_at` on (`Done` or `Failed`)
+    pub end_phase: TaskPhase,
 }
 
 impl Participant {
@@ -166,6 +168,7 @@ impl Participant {
             timeout,
             nan_arm: false,
             done_at: None,
+            end_phase: TaskPhase::Done,
         }
     }
 }
@@ -242,7 +245,7 @@ pub fn participate(domain: &str, name: &str, how: Participant) -> Seen {
         }
         if let Some(done) = how.done_at {
             let phase = if clock.tick >= done {
-                TaskPhase::Done
+                how.end_phase
             } else {
                 TaskPhase::Manipulate
             };
