@@ -32,9 +32,12 @@ fn samples_flow_between_processes_in_realtime() {
         &["sub", "--domain", &d, "--rate", "1000", "--count", "50"],
     );
     sub.wait_for("READY", T);
+    // --rt: SCHED_FIFO, mlockall, affinity where granted; warnings (not failure) where refused
     let _publ = ChildGuard::probe(
         "pub",
-        &["pub", "--domain", &d, "--rate", "500", "--marker", "7"],
+        &[
+            "pub", "--domain", &d, "--rate", "500", "--marker", "7", "--rt", "--cpu", "0",
+        ],
     );
     let mut seqs = Vec::new();
     for _ in 0..50 {
