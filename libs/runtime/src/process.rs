@@ -147,10 +147,11 @@ impl Process {
     {
         let period_ns = (1e9 / rate_hz).round() as u64;
         if self.args.rt {
-            apply_rt(RtOptions {
+            let granted = apply_rt(RtOptions {
                 priority: self.args.rt_priority,
                 cpu: self.args.cpu,
             });
+            tracing::info!(?granted, "--rt applied");
         }
         self.state = ProcessState::Running;
         let summary = match self.args.clock {
