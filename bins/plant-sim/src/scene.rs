@@ -533,6 +533,16 @@ mod tests {
         assert!(n >= 1, "no scene files found");
     }
 
+    /// The `mass = <value>` of the thesis scene's object, whatever the value.
+    fn mass_line() -> String {
+        let text = thesis_text();
+        let line = text
+            .lines()
+            .find(|l| l.starts_with("mass = "))
+            .expect("thesis.toml has an object mass");
+        line.split('#').next().unwrap().trim_end().to_owned()
+    }
+
     fn replace_err(from: &str, to: &str) -> PlantError {
         let text = thesis_text();
         assert!(text.contains(from), "thesis.toml lacks `{from}`");
@@ -548,7 +558,8 @@ mod tests {
 
     #[test]
     fn bad_values_name_their_field() {
-        let e = replace_err("mass = 0.3", "mass = -0.3");
+        let mass = mass_line();
+        let e = replace_err(&mass, "mass = -0.3");
         assert_eq!(field_of(&e), "object.mass");
         let e = replace_err("size = [0.06, 0.06, 0.06]", "size = [0.06, 0.0, 0.06]");
         assert_eq!(field_of(&e), "object.size");
@@ -557,7 +568,7 @@ mod tests {
         let e = replace_err("mu = 0.6", "mu = nan");
         assert_eq!(field_of(&e), "object.mu");
         assert!(e.to_string().contains("object.mu"), "{e}");
-        let e = replace_err("mass = 0.3", "density = 1000.0\nmass = 0.3");
+        let e = replace_err(&mass, &format!("density = 1000.0\n{mass}"));
         assert_eq!(field_of(&e), "object.mass");
     }
 
@@ -574,7 +585,7 @@ mod tests {
 
     #[test]
     fn density_gives_mass_and_box_inertia() {
-        let text = thesis_text().replacen("mass = 0.3", "density = 1000.0", 1);
+        let text = thesis_text().replacen(&mass_line(), "density = 1000.0", 1);
         let s = Scene::from_toml_str(&text, "t").expect("valid");
         let m = s.object_mass();
         let [a, b, c] = s.object.size;

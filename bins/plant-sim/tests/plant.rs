@@ -446,6 +446,9 @@ fn a_fingertip_dragged_over_a_box_on_the_table_slips() {
     // arm then swings the hand sideways: the table holds the box (mu (m g + N) is larger
     // than mu N at the fingertip), so the fingertip force leaves its cone and slips
     let mut s = scene();
+    // a 0.3 kg box, whatever the thesis scene's (the premise is the table's friction)
+    s.object.mass = Some(0.3);
+    s.object.density = None;
     let p0 = Plant::new(model(), &s).expect("plant");
     let tip = p0.tip_position(1);
     s.table.height = tip[2] + 2e-3 - s.object.size[2];
