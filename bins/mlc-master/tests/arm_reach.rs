@@ -2,9 +2,10 @@
 //! the hand, solved by numerical IK on the shipped arm (damped least squares on the palm
 //! chain, joints kept inside their limits): pre-grasp, lifted, rotated in the air.
 //!
-//! The pose over the support block of scenes/thesis.toml is out of the arm's reach with the
-//! palm down (joint 2 stops at its lower limit -0.785 rad; the IK misses by several cm, 8 cm from the scene's initial posture): that
-//! check is ignored until the scene's support moves within reach (see the helper's report).
+//! The pose over the support block is checked too: at (0.394, 0.35) it was out of reach
+//! with the palm down (joint 2 at its lower limit, the IK missed by several cm; in the
+//! process run the arm stopped there during carry); issue 6 moved the support to
+//! (0.33, 0.24).
 
 mod common;
 
@@ -68,7 +69,6 @@ fn grasp_lift_and_rotation_poses_are_reachable() {
 }
 
 #[test]
-#[ignore = "scenes/thesis.toml puts the support out of the arm's reach with the palm down"]
 fn the_pose_over_the_support_is_reachable() {
     let ha = HandArm::load_shipped().unwrap();
     let t = thesis_task();
