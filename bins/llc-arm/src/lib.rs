@@ -20,7 +20,6 @@
 
 pub mod config;
 mod error;
-mod input;
 pub mod law;
 
 use std::path::PathBuf;
@@ -34,7 +33,6 @@ use handarm_runtime::{
 
 pub use config::{Config, Safety};
 pub use error::LlcArmError;
-pub use input::StartupInput;
 pub use law::{ArmCore, ArmInputs, ArmOutputs, JOINT_STATE, PALM_GOAL, guard_position_limits};
 
 /// Process name: `status/llc-arm`, lockstep participant `llc-arm`.
@@ -67,8 +65,8 @@ pub struct Cli {
 #[derive(Debug)]
 pub struct LlcArm {
     core: ArmCore,
-    joints: StartupInput<ArmJointState>,
-    goal: StartupInput<PalmGoal>,
+    joints: Input<ArmJointState>,
+    goal: Input<PalmGoal>,
     vel_ref: Publisher<ArmJointVelRef>,
     palm_state: Publisher<PalmState>,
     last: Option<ArmOutputs>,
@@ -84,17 +82,11 @@ impl LlcArm {
         let goal = rt.subscriber::<PalmGoal>(&names.arm_palm_goal(), InputKind::Peer)?;
         Ok(Self {
             core,
-            joints: StartupInput::new(
-                Input::new(js, JOINT_STATE, safety.joint_state_max_age_ms * ms),
-                JOINT_STATE,
-                grace,
-            ),
-            goal: StartupInput::new(
-                Input::new(goal, PALM_GOAL, safety.palm_goal_max_age_ms * ms)
-                    .with_range(goal_in_range),
-                PALM_GOAL,
-                grace,
-            ),
+            joints: Input::new(js, JOINT_STATE, safety.joint_state_max_age_ms * ms)
+                .with_startup_grace(grace),
+            goal: Input::new(goal, PALM_GOAL, safety.palm_goal_max_age_ms * ms)
+                .with_range(goal_in_range)
+                .with_startup_grace(grace),
             vel_ref: rt.publisher::<ArmJointVelRef>(&names.arm_joint_vel_ref())?,
             palm_state: rt.publisher::<PalmState>(&names.arm_palm_state())?,
             last: None,
@@ -105,8 +97,8 @@ impl LlcArm {
     /// zero when holding or SAFE) and `arm/palm_state` (when the joint state is valid).
     pub fn cycle(&mut self, tick: &Tick, health: &mut Health) -> Result<Flow, RuntimeError> {
         let inputs = ArmInputs {
-            joints: self.joints.read(tick, health)?,
-            goal: self.goal.read(tick, health)?,
+            joints: self.joints.read(tick, health)?.copied(),
+            goal: self.goal.read(tick, health)?.copied(),
         };
         let out = self.core.step(&inputs, tick.dt_s(), health);
         if out.clamped {

@@ -21,7 +21,6 @@
 
 pub mod config;
 mod error;
-mod input;
 pub mod law;
 
 use std::path::PathBuf;
@@ -35,7 +34,6 @@ use handarm_runtime::{
 
 pub use config::{Config, Safety};
 pub use error::LlcFingerError;
-pub use input::StartupInput;
 pub use law::{
     FingerCore, FingerInputs, FingerOutputs, FingerVector, JOINT_STATE, TIP_REF,
     guard_position_limits,
@@ -77,8 +75,8 @@ pub struct Cli {
 #[derive(Debug)]
 pub struct LlcFinger {
     core: FingerCore,
-    joints: StartupInput<FingerJointState>,
-    tip_ref: StartupInput<FingertipRef>,
+    joints: Input<FingerJointState>,
+    tip_ref: Input<FingertipRef>,
     vel_ref: Publisher<FingerJointVelRef>,
     tip_state: Publisher<FingertipState>,
     last: Option<FingerOutputs>,
@@ -96,16 +94,10 @@ impl LlcFinger {
             rt.subscriber::<FingerJointState>(&names.finger_joint_state(i), InputKind::Peer)?;
         let tr = rt.subscriber::<FingertipRef>(&names.finger_tip_ref(i), InputKind::Peer)?;
         Ok(Self {
-            joints: StartupInput::new(
-                Input::new(js, JOINT_STATE, safety.joint_state_max_age_ms * ms),
-                JOINT_STATE,
-                grace,
-            ),
-            tip_ref: StartupInput::new(
-                Input::new(tr, TIP_REF, safety.tip_ref_max_age_ms * ms),
-                TIP_REF,
-                grace,
-            ),
+            joints: Input::new(js, JOINT_STATE, safety.joint_state_max_age_ms * ms)
+                .with_startup_grace(grace),
+            tip_ref: Input::new(tr, TIP_REF, safety.tip_ref_max_age_ms * ms)
+                .with_startup_grace(grace),
             vel_ref: rt.publisher::<FingerJointVelRef>(&names.finger_joint_vel_ref(i))?,
             tip_state: rt.publisher::<FingertipState>(&names.finger_tip_state(i))?,
             core,
@@ -118,8 +110,8 @@ impl LlcFinger {
     /// is valid).
     pub fn cycle(&mut self, tick: &Tick, health: &mut Health) -> Result<Flow, RuntimeError> {
         let inputs = FingerInputs {
-            joints: self.joints.read(tick, health)?,
-            tip_ref: self.tip_ref.read(tick, health)?,
+            joints: self.joints.read(tick, health)?.copied(),
+            tip_ref: self.tip_ref.read(tick, health)?.copied(),
         };
         let out = self.core.step(&inputs, tick.dt_s(), health);
         if out.clamped {

@@ -27,15 +27,12 @@ pub mod traj;
 
 use std::path::PathBuf;
 
-use handarm_msgs::codes::SafeReason;
 use handarm_msgs::{
-    FINGERS, FingertipRef, FingertipState, Header, PalmGoal, PalmState, Pose, Stamped, TaskState,
-    Twist,
+    FINGERS, FingertipRef, FingertipState, Header, PalmGoal, PalmState, Pose, TaskState, Twist,
 };
 use handarm_runtime::{
-    Args, Finite, Flow, Health, Input, InputKind, Process, Publisher, Runtime, RuntimeError, Tick,
+    Args, Flow, Health, Input, InputKind, Process, Publisher, Runtime, RuntimeError, Tick,
 };
-use iceoryx2::prelude::ZeroCopySend;
 use nalgebra::{Isometry3, Vector3};
 
 pub use error::MlcMasterError;
@@ -101,31 +98,6 @@ pub enum Outcome {
     Stopped,
 }
 
-/// An [`Input`] that, until its first sample, only waits (up to a start-up grace).
-struct Guarded<T: std::fmt::Debug + ZeroCopySend + 'static> {
-    input: Input<T>,
-    index: u32,
-    grace_ns: u64,
-    started_ns: Option<u64>,
-    arrived: bool,
-}
-
-impl<T: std::fmt::Debug + ZeroCopySend + Stamped + Finite + Copy + 'static> Guarded<T> {
-    fn read(&mut self, tick: &Tick, health: &mut Health) -> Result<Option<T>, RuntimeError> {
-        if !self.arrived {
-            let start = *self.started_ns.get_or_insert(tick.t_ns);
-            if self.input.subscriber().read(tick)?.is_none() {
-                if tick.t_ns.saturating_sub(start) > self.grace_ns {
-                    health.trip(SafeReason::MissingInput, self.index);
-                }
-                return Ok(None);
-            }
-            self.arrived = true;
-        }
-        Ok(self.input.read(tick, health)?.copied())
-    }
-}
-
 /// A palm state with a usable quaternion (norm within 10 % of 1).
 pub fn palm_in_range(p: &PalmState) -> bool {
     let n = p.pose.orientation.iter().map(|x| x * x).sum::<f64>().sqrt();
@@ -135,8 +107,8 @@ pub fn palm_in_range(p: &PalmState) -> bool {
 /// mlc-master's ports and sequencer: [`MlcMaster::cycle`] is what the runtime runs.
 pub struct MlcMaster {
     seq: Sequencer,
-    palm: Guarded<PalmState>,
-    tips: [Guarded<FingertipState>; FINGERS],
+    palm: Input<PalmState>,
+    tips: [Input<FingertipState>; FINGERS],
     palm_goal: Publisher<PalmGoal>,
     tip_ref: [Publisher<FingertipRef>; FINGERS],
     task_state: Publisher<TaskState>,
@@ -167,16 +139,10 @@ impl MlcMaster {
         let mut refs = Vec::with_capacity(FINGERS);
         for i in 0..FINGERS {
             let s = rt.subscriber::<FingertipState>(&n.finger_tip_state(i), InputKind::Peer)?;
-            tips.push(Guarded {
-                input: Input::new(s, TIP_STATE + i as u32, max_age_ns),
-                index: TIP_STATE + i as u32,
-                grace_ns,
-                started_ns: None,
-                arrived: false,
-            });
+            tips.push(Input::new(s, TIP_STATE + i as u32, max_age_ns).with_startup_grace(grace_ns));
             refs.push(rt.publisher::<FingertipRef>(&n.finger_tip_ref(i))?);
         }
-        let tips: [Guarded<FingertipState>; FINGERS] = tips
+        let tips: [Input<FingertipState>; FINGERS] = tips
             .try_into()
             .unwrap_or_else(|_| unreachable!("FINGERS inputs built"));
         let tip_ref: [Publisher<FingertipRef>; FINGERS] = refs
@@ -184,13 +150,9 @@ impl MlcMaster {
             .unwrap_or_else(|_| unreachable!("FINGERS publishers built"));
         Ok(Self {
             seq,
-            palm: Guarded {
-                input: Input::new(palm, PALM_STATE, max_age_ns).with_range(palm_in_range),
-                index: PALM_STATE,
-                grace_ns,
-                started_ns: None,
-                arrived: false,
-            },
+            palm: Input::new(palm, PALM_STATE, max_age_ns)
+                .with_range(palm_in_range)
+                .with_startup_grace(grace_ns),
             tips,
             palm_goal: rt.publisher::<PalmGoal>(&n.arm_palm_goal())?,
             tip_ref,
@@ -210,10 +172,10 @@ impl MlcMaster {
     pub fn cycle(&mut self, tick: &Tick, health: &mut Health) -> Result<Flow, RuntimeError> {
         let first = *self.first_ns.get_or_insert(tick.t_ns);
         let t = (tick.t_ns - first) as f64 * 1e-9;
-        let palm = self.palm.read(tick, health)?;
+        let palm = self.palm.read(tick, health)?.copied();
         let mut tips = [None; FINGERS];
         for (i, g) in self.tips.iter_mut().enumerate() {
-            tips[i] = g.read(tick, health)?;
+            tips[i] = g.read(tick, health)?.copied();
         }
         let out = if health.is_safe() {
             Some(self.seq.freeze(t)).filter(|_| self.seq.started())

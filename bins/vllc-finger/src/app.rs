@@ -18,7 +18,7 @@ use handarm_runtime::{
 
 use crate::cycle::{FingerVllc, guard, run_cycle};
 use crate::hardware::{FingerHardware, REF_INPUT};
-use crate::sim::{Graced, SimFinger};
+use crate::sim::SimFinger;
 use crate::{Config, SafetyConfig, VllcError};
 
 /// Default cycle rate, Hz (DESIGN.md).
@@ -104,10 +104,8 @@ where
     let mut hw = guard(open(rt, finger, s)?, &model, finger, &config);
     let ref_sub =
         rt.subscriber::<FingerJointVelRef>(&names.finger_joint_vel_ref(finger), InputKind::Peer)?;
-    let mut refs = Graced::new(
-        Input::new(ref_sub, REF_INPUT, secs_to_ns(s.ref_max_age_s)),
-        secs_to_ns(s.startup_grace_s),
-    );
+    let mut refs = Input::new(ref_sub, REF_INPUT, secs_to_ns(s.ref_max_age_s))
+        .with_startup_grace(secs_to_ns(s.startup_grace_s));
     let mut joint_pub = rt.publisher::<FingerJointState>(&names.finger_joint_state(finger))?;
     let mut tendon_pub = rt.publisher::<TendonState>(&names.finger_tendon_state(finger))?;
 

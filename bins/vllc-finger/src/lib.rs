@@ -4,8 +4,7 @@
 //! - [`hardware`]: the [`FingerHardware`] trait (read sensors, write motor commands, enable,
 //!   disable, fault) and the safety wrappers around any implementation: [`Checked`] (sensor
 //!   validation) and [`Saturating`] (command limit, clamp count).
-//! - [`sim`]: the simulated backend over plant-sim's `hw/finger/<i>/*` topics, and
-//!   [`sim::Graced`], a runtime `Input` with a start-up grace.
+//! - [`sim`]: the simulated backend over plant-sim's `hw/finger/<i>/*` topics.
 //! - [`cycle`]: one cycle without processes, [`FingerVllc`] (law + modes: waiting, tracking,
 //!   SAFE hold) and [`run_cycle`] (hardware stack + law).
 //! - [`config`]: the `--config` TOML ([`Config`]).

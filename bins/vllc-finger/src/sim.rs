@@ -1,80 +1,12 @@
 //! The simulated finger: [`FingerHardware`] over plant-sim's `hw/finger/<i>/sensors` and
-//! `hw/finger/<i>/motor_cmd` topics, and [`Graced`], the start-up grace around a runtime
-//! [`Input`].
+//! `hw/finger/<i>/motor_cmd` topics.
 
 use handarm_control::vllc::{JointVector, MotorVector};
 use handarm_msgs::{FingerSensors, MotorCmd, Stamped};
-use handarm_runtime::{
-    Finite, Health, Input, InputKind, Publisher, Runtime, RuntimeError, Tick, is_fresh,
-};
-use iceoryx2::prelude::ZeroCopySend;
+use handarm_runtime::{Health, Input, InputKind, Publisher, Runtime, Tick, is_fresh};
 
 use crate::VllcError;
 use crate::hardware::{FingerHardware, HwFault, MotorCommand, SENSOR_INPUT, SensorReading};
-
-/// A runtime [`Input`] (freshness bound, NaN/Inf check, latched SAFE) that tolerates the
-/// input's absence for a start-up grace, measured on the run's clock from the first read:
-/// until the first sample arrives or the grace ends it returns `None` without tripping;
-/// from then on it is the plain [`Input`] (whose own watchdog trips `MissingInput` one
-/// freshness bound later if nothing ever came).
-pub struct Graced<T: std::fmt::Debug + ZeroCopySend + 'static> {
-    input: Input<T>,
-    grace_ns: u64,
-    started_ns: Option<u64>,
-    live: bool,
-}
-
-impl<T: std::fmt::Debug + ZeroCopySend + 'static> std::fmt::Debug for Graced<T> {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Graced")
-            .field("input", &self.input)
-            .field("grace_ns", &self.grace_ns)
-            .field("live", &self.live)
-            .finish()
-    }
-}
-
-impl<T: std::fmt::Debug + ZeroCopySend + Stamped + Finite + Copy + 'static> Graced<T> {
-    /// Guards `input` with a start-up grace of `grace_ns`.
-    pub fn new(input: Input<T>, grace_ns: u64) -> Self {
-        Self {
-            input,
-            grace_ns,
-            started_ns: None,
-            live: false,
-        }
-    }
-
-    /// The fresh, finite sample for `tick`, or `None` (SAFE latched in `health` unless
-    /// still within the grace).
-    pub fn read(&mut self, tick: &Tick, health: &mut Health) -> Result<Option<T>, RuntimeError> {
-        let started = *self.started_ns.get_or_insert(tick.t_ns);
-        if !self.live {
-            let arrived = self.input.subscriber().read(tick)?.is_some();
-            if !arrived && tick.t_ns.saturating_sub(started) <= self.grace_ns {
-                return Ok(None);
-            }
-            self.live = true;
-        }
-        Ok(self.input.read(tick, health)?.copied())
-    }
-
-    /// The newest sample the last read picked if it is within the freshness bound at
-    /// `tick`, whether or not it passed validation.
-    pub fn fresh_current(&mut self, tick: &Tick) -> Option<T> {
-        let max_age = self.input.max_age_ns();
-        self.input
-            .subscriber()
-            .current()
-            .copied()
-            .filter(|s| is_fresh(s.header().stamp_ns, tick.t_ns, max_age))
-    }
-
-    /// Whether a sample has arrived (or the grace ended).
-    pub fn is_live(&self) -> bool {
-        self.live
-    }
-}
 
 /// Finger `i` of plant-sim: sensors from `hw/finger/<i>/sensors` (a sensor input: the
 /// sample stamped t_k in lockstep), commands to `hw/finger/<i>/motor_cmd`.
@@ -85,7 +17,7 @@ impl<T: std::fmt::Debug + ZeroCopySend + Stamped + Finite + Copy + 'static> Grac
 /// (plant-sim also zeroes the voltage of a stale command).
 pub struct SimFinger {
     finger: usize,
-    sensors: Graced<FingerSensors>,
+    sensors: Input<FingerSensors>,
     cmd: Publisher<MotorCmd>,
 }
 
@@ -115,7 +47,7 @@ impl SimFinger {
         let cmd = rt.publisher::<MotorCmd>(&names.hw_finger_motor_cmd(finger))?;
         Ok(Self {
             finger,
-            sensors: Graced::new(Input::new(sub, SENSOR_INPUT, max_age_ns), grace_ns),
+            sensors: Input::new(sub, SENSOR_INPUT, max_age_ns).with_startup_grace(grace_ns),
             cmd,
         })
     }
@@ -157,9 +89,15 @@ impl FingerHardware for SimFinger {
         // A sample the runtime rejected as non-finite is still handed on while fresh: its
         // finite motor part lets the SAFE hold run (Checked decides what is usable).
         let sample = match self.sensors.read(tick, health)? {
-            Some(s) => Some(s),
-            None if self.sensors.is_live() => self.sensors.fresh_current(tick),
-            None => None,
+            Some(s) => Some(*s),
+            None => {
+                let max_age = self.sensors.max_age_ns();
+                self.sensors
+                    .subscriber()
+                    .current()
+                    .copied()
+                    .filter(|s| is_fresh(s.header().stamp_ns, tick.t_ns, max_age))
+            }
         };
         Ok(sample.map(|s| SensorReading {
             stamp_ns: s.header.stamp_ns,
