@@ -6,35 +6,11 @@ use handarm_llc_arm::{ArmCore, ArmInputs, Config, LlcArm, Safety};
 use handarm_model::HandArm;
 use handarm_msgs::{ArmJointState, Header, PalmGoal, Pose, Twist};
 use handarm_runtime::{ClockMode, Health, Runtime, Tick};
+use handarm_testkit::{CountingAlloc, allocations};
 use nalgebra::Vector6;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
-struct Counting;
-
-thread_local! {
-    /// allocations made by this thread (the harness's own threads do not count)
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static A: CountingAlloc = CountingAlloc;
 
 fn q0() -> Vector6<f64> {
     Vector6::new(0.3, 0.8, -1.2, 0.5, 0.9, 0.2)

@@ -1,42 +1,17 @@
 //! The per-cycle path (hardware stack + law + mode logic) does not allocate (house rule),
 //! in every mode, counted by a global allocator.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use handarm_control::vllc::{JointVector, MotorVector};
 use handarm_model::HandArm;
 use handarm_runtime::{ClockMode, Health, Tick};
+use handarm_testkit::{CountingAlloc, allocations};
 use handarm_vllc_finger::{
     Config, FingerHardware, FingerVllc, HwFault, Mode, MotorCommand, SensorReading, VllcError,
     guard, run_cycle,
 };
 
-struct Counting;
-
-thread_local! {
-    /// allocations made by this thread (the harness's own threads do not count)
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static A: CountingAlloc = CountingAlloc;
 
 /// A finger that returns one fixed reading and keeps only the last command.
 struct Fixed {
