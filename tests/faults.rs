@@ -108,12 +108,15 @@ fn a_nan_palm_goal_is_rejected_and_llc_arm_goes_safe() {
     wait_for_phase(&mut task, TaskPhase::Approach, Duration::from_secs(60));
     let mut bad = PalmGoal::default();
     bad.pose.position[2] = f64::NAN;
-    // Several samples, so that llc-arm (500 Hz) reads one before mlc-master (100 Hz) overwrites it.
-    for _ in 0..20 {
+    // Keep injecting until llc-arm reports SAFE: a new publisher's first samples can reach
+    // the subscriber only once it has seen the connection, and mlc-master (100 Hz)
+    // overwrites the goal; llc-arm (500 Hz) must read one NaN sample among them.
+    let t0 = Instant::now();
+    let mut safe = None;
+    while safe.is_none() && t0.elapsed() < Duration::from_secs(3) {
         goal.publish(monotonic_ns(), bad).unwrap();
-        std::thread::sleep(Duration::from_micros(500));
+        safe = wait_for_safe(&mut arm, Duration::from_millis(2));
     }
-    let safe = wait_for_safe(&mut arm, Duration::from_secs(2));
     // SAFETY: SIGINT to our own child: an orderly stop.
     unsafe { libc::kill(launcher.id() as i32, libc::SIGINT) };
     let out = launcher.wait_with_output().unwrap();
