@@ -43,8 +43,10 @@ pub struct FingerTendons {
     pub pretension_direction: SVector<f64, 4>,
     /// the same direction as a tendon-space elongation (T5, T6 entries zero), m per unit
     pub pretension_elongation: SVector<f64, 6>,
-    /// motor-space pretension direction `B^+ dx_p` of (4.83), rad per unit of elongation
-    /// (motor 5 entry zero); `alpha_p_dot = k_p * this`
+    /// motor-space image `B^+ dx_p` of the pretension elongation (4.83), rad per unit of
+    /// elongation (motor 5 entry zero). With dx = A q - B alpha, moving the motors by
+    /// `+this` *lowers* every elongation by dx_p: the pretension velocity that raises the
+    /// tensions is `alpha_p_dot = -k_p * this` (as `handarm_control::vllc` applies it).
     pub motor_pretension_direction: SVector<f64, 5>,
     /// smallest component of `pretension_direction` (how far inside the positive cone it is)
     pub pretension_margin: f64,
