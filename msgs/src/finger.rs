@@ -222,8 +222,10 @@ pub struct MotorCmd {
     pub finger: u32,
     /// Always zero.
     pub _reserved: u32,
-    /// Motor input voltages, V, motors 1-5: the output of the motor velocity PID (the
-    /// Hitec motors are voltage driven, Section 3.3.2). This is what the plant applies.
+    /// Motor input voltage as a fraction of the supply, dimensionless duty in [-1, 1], motors
+    /// 1-5: the output of the motor velocity PID (the Hitec motors are voltage driven,
+    /// Section 3.3.2), applied by the plant to the HS-81MG torque-speed line. The field name
+    /// stays `voltage` (wire layout v1).
     pub voltage: [f64; FINGER_MOTORS],
     /// Motor velocity references alpha_dot_ref (4.84) that the PID tracks, rad/s, motors 1-5;
     /// informational (recordings, plots).
