@@ -2,9 +2,6 @@
 //! `arm/joint_vel_ref` exactly) and mlc-master (a static palm goal, sent once the first
 //! palm state arrived), under both executors.
 
-mod common;
-
-use common::{ChildGuard, domain_files, unique_domain};
 use handarm_model::HandArm;
 use handarm_msgs::codes::{EstopCause, ProcessState, SafeReason};
 use handarm_msgs::{
@@ -12,6 +9,7 @@ use handarm_msgs::{
     ProcessStatus, Twist,
 };
 use handarm_runtime::{InputKind, LockstepMaster, Runtime, StopFlag, monotonic_ns};
+use handarm_testkit::process::{ChildGuard, domain_files, unique_domain};
 use nalgebra::{Vector3, Vector6};
 use std::time::{Duration, Instant};
 

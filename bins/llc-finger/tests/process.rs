@@ -2,15 +2,13 @@
 //! follows `finger/<i>/joint_vel_ref` exactly) and mlc-master (a static contact-point ref,
 //! sent once the first tip state arrived), under both executors.
 
-mod common;
-
-use common::{ChildGuard, domain_files, unique_domain};
 use handarm_model::HandArm;
 use handarm_msgs::codes::{ProcessState, SafeReason};
 use handarm_msgs::{
     FingerJointState, FingerJointVelRef, FingertipRef, FingertipState, Header, ProcessStatus,
 };
 use handarm_runtime::{InputKind, LockstepMaster, Runtime, StopFlag, monotonic_ns};
+use handarm_testkit::process::{ChildGuard, domain_files, unique_domain};
 use nalgebra::{Vector3, Vector4};
 use std::time::{Duration, Instant};
 

@@ -1,5 +1,7 @@
 //! Test-only helpers shared by the handarm crates (dev-dependency only).
 //!
+//! - [`process`]: process-test helpers (unique domains, child guards, leftover files).
+//!
 //! [`CountingAlloc`] checks the house rule "no allocation in per-cycle calls": a test
 //! binary declares it as its global allocator (a global allocator must be declared in the
 //! final binary, so each test file does it itself)
@@ -13,6 +15,8 @@
 //!
 //! and counts the allocations (`alloc`, `alloc_zeroed` and `realloc` calls) the current
 //! thread makes, so the test harness's own threads do not count.
+
+pub mod process;
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;

@@ -1,5 +1,5 @@
-//! Helpers of the process tests: unique domains, a child that is killed when dropped.
-#![allow(dead_code, unreachable_pub)]
+//! Helpers of the process tests: unique domains, a child that is killed when dropped, the
+//! files a domain may leave in `/dev/shm` and `/tmp/iceoryx2`.
 
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
