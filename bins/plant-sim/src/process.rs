@@ -105,6 +105,10 @@ pub struct Cli {
     /// until their controllers start).
     #[arg(long)]
     pub wait_for_commands: bool,
+    /// Lockstep: spin up to this long for the participants' acks before sleeping, us
+    /// ([`LockstepMaster::set_spin`]).
+    #[arg(long, default_value_t = 0)]
+    pub lockstep_spin_us: u64,
 }
 
 /// How a run ended.
@@ -679,6 +683,7 @@ fn run_lockstep(
     let stop = p.stop_flag().clone();
     let tick_ns = (1e9 / f64::from(setup.tick_hz)).round() as u64;
     let mut master = LockstepMaster::new(p.runtime(), tick_ns, cli.rt.lockstep_timeout())?;
+    master.set_spin(Duration::from_micros(cli.lockstep_spin_us));
     wait_registration(&mut master, cli, &stop)?;
     let had_participants = !master.participants().is_empty();
     let mut stats = CycleStats::new(STATS_WINDOW);

@@ -15,12 +15,22 @@
 //! | field | meaning |
 //! |---|---|
 //! | `magic` | [`MAGIC`]: layout version, written last at creation |
+//! | `dt_ns` | the tick period, ns: a participant's tick k is at t_k = k dt (so it needs no clock sample) |
 //! | `master_pid` | the master's process id (stale boards of dead masters are removed) |
 //! | `pending` | acks still missing for the current tick; the master waits on it |
+//! | `master_asleep` | 1 while the master sleeps on `pending` (else the last ack need not wake it) |
 //! | `slots[i].owner` | participant id holding slot i (0: free), written by the master |
 //! | `slots[i].due` | tick the participant is due at, written before its wake |
 //! | `slots[i].acked` | last tick the participant acked |
 //! | `slots[i].wake` | futex word: the master increments it and wakes the participant |
+//! | `slots[i].asleep` | 1 while the participant sleeps on `wake` (else the ring need not wake it) |
+//!
+//! A wake-up is a system call and, on a virtual machine, an inter-processor interrupt that
+//! costs microseconds; the `asleep` words let a ring or ack skip it when its peer is awake
+//! (still running, or spinning: [`Board::wait_acks`] may spin briefly before it sleeps).
+//! Each side writes its `asleep` word before it re-reads the futex word, and the other side
+//! changes the futex word before it reads `asleep` (all sequentially consistent), so at
+//! least one of them sees the other: no wake-up is lost.
 
 use std::fs::OpenOptions;
 use std::os::fd::AsRawFd;
@@ -30,8 +40,8 @@ use std::time::Duration;
 
 use crate::RuntimeError;
 
-/// Layout version of the board (`"hdmbell"` + version 1).
-pub(crate) const MAGIC: u64 = 0x6864_6d62_656c_6c01;
+/// Layout version of the board (`"hdmbell"` + version 3).
+pub(crate) const MAGIC: u64 = 0x6864_6d62_656c_6c03;
 /// Participants a lockstep run can have.
 pub(crate) const SLOTS: usize = 32;
 /// "Not yet" value of `due` and `acked`.
@@ -43,14 +53,17 @@ struct Slot {
     due: AtomicU64,
     acked: AtomicU64,
     wake: AtomicU32,
-    _pad: u32,
+    asleep: AtomicU32,
 }
 
 #[repr(C)]
 struct Layout {
     magic: AtomicU64,
+    dt_ns: AtomicU64,
     master_pid: AtomicU32,
     pending: AtomicU32,
+    master_asleep: AtomicU32,
+    _pad: u32,
     slots: [Slot; SLOTS],
 }
 
@@ -104,8 +117,9 @@ fn map(file: &std::fs::File, path: &std::path::Path) -> Result<*mut Layout, Runt
 }
 
 impl Board {
-    /// Creates (or takes over and resets) the board of `domain`: the lockstep master's side.
-    pub(crate) fn create(domain: &str) -> Result<Self, RuntimeError> {
+    /// Creates (or takes over and resets) the board of `domain`, ticking every `dt_ns`: the
+    /// lockstep master's side.
+    pub(crate) fn create(domain: &str, dt_ns: u64) -> Result<Self, RuntimeError> {
         let path = board_path(domain);
         // A new file each run: a board left by a killed master may still be mapped by its
         // killed participants' zombies, so never reuse it in place.
@@ -126,12 +140,15 @@ impl Board {
         };
         let l = board.layout();
         l.master_pid.store(std::process::id(), Ordering::Relaxed);
+        l.dt_ns.store(dt_ns, Ordering::Relaxed);
         l.pending.store(0, Ordering::Relaxed);
+        l.master_asleep.store(0, Ordering::Relaxed);
         for s in &l.slots {
             s.owner.store(0, Ordering::Relaxed);
             s.due.store(NEVER, Ordering::Relaxed);
             s.acked.store(NEVER, Ordering::Relaxed);
             s.wake.store(0, Ordering::Relaxed);
+            s.asleep.store(0, Ordering::Relaxed);
         }
         l.magic.store(MAGIC, Ordering::Release);
         Ok(board)
@@ -171,6 +188,11 @@ impl Board {
         unsafe { &*self.ptr }
     }
 
+    /// The tick period, ns.
+    pub(crate) fn dt_ns(&self) -> u64 {
+        self.layout().dt_ns.load(Ordering::Relaxed)
+    }
+
     /// The slot the master gave participant `id`, if any.
     pub(crate) fn find(&self, id: u64) -> Option<usize> {
         self.layout()
@@ -207,18 +229,38 @@ impl Board {
     pub(crate) fn ring(&self, i: usize, k: u64) {
         let s = &self.layout().slots[i];
         s.due.store(k, Ordering::Release);
-        s.wake.fetch_add(1, Ordering::Release);
-        futex_wake(&s.wake);
+        s.wake.fetch_add(1, Ordering::SeqCst);
+        if s.asleep.load(Ordering::SeqCst) != 0 {
+            futex_wake(&s.wake);
+        }
     }
 
     /// Master: waits until every expected ack arrived or `wait` passed; true when all did.
-    pub(crate) fn wait_acks(&self, wait: Duration) -> bool {
-        let pending = &self.layout().pending;
-        let v = pending.load(Ordering::Acquire);
-        if v == 0 {
-            return true;
+    /// It first spins for up to `spin` (zero: not at all), which saves the sleep and the
+    /// wake-up when the acks come within microseconds.
+    pub(crate) fn wait_acks(&self, wait: Duration, spin: Duration) -> bool {
+        let l = self.layout();
+        let pending = &l.pending;
+        if !spin.is_zero() {
+            let t0 = std::time::Instant::now();
+            loop {
+                for _ in 0..64 {
+                    if pending.load(Ordering::Acquire) == 0 {
+                        return true;
+                    }
+                    std::hint::spin_loop();
+                }
+                if t0.elapsed() >= spin {
+                    break;
+                }
+            }
         }
-        futex_wait(pending, v, wait);
+        l.master_asleep.store(1, Ordering::SeqCst);
+        let v = pending.load(Ordering::SeqCst);
+        if v != 0 {
+            futex_wait(pending, v, wait);
+        }
+        l.master_asleep.store(0, Ordering::Relaxed);
         pending.load(Ordering::Acquire) == 0
     }
 
@@ -243,7 +285,12 @@ impl Board {
     /// Participant: sleeps until slot `i` is rung (its wake word differs from `seen`) or
     /// `wait` passed.
     pub(crate) fn sleep(&self, i: usize, seen: u32, wait: Duration) {
-        futex_wait(&self.layout().slots[i].wake, seen, wait);
+        let s = &self.layout().slots[i];
+        s.asleep.store(1, Ordering::SeqCst);
+        if s.wake.load(Ordering::SeqCst) == seen {
+            futex_wait(&s.wake, seen, wait);
+        }
+        s.asleep.store(0, Ordering::Relaxed);
     }
 
     /// Participant: acks tick `k` on slot `i`; the last ack of the tick wakes the master.
@@ -255,7 +302,9 @@ impl Board {
             return false;
         }
         s.acked.store(k, Ordering::Release);
-        if l.pending.fetch_sub(1, Ordering::AcqRel) == 1 {
+        if l.pending.fetch_sub(1, Ordering::SeqCst) == 1
+            && l.master_asleep.load(Ordering::SeqCst) != 0
+        {
             futex_wake(&l.pending);
         }
         true
@@ -339,17 +388,18 @@ mod tests {
     #[test]
     fn layout_is_what_the_docs_say() {
         assert_eq!(std::mem::size_of::<Slot>(), 32);
-        assert_eq!(std::mem::size_of::<Layout>(), 16 + 32 * SLOTS);
+        assert_eq!(std::mem::size_of::<Layout>(), 32 + 32 * SLOTS);
     }
 
     #[test]
     fn a_ring_wakes_the_participant_and_the_last_ack_wakes_the_master() {
         let d = domain("ring");
-        let master = Board::create(&d).unwrap();
+        let master = Board::create(&d, 1_000_000).unwrap();
         let a = master.assign(11).unwrap();
         let b = master.assign(22).unwrap();
         let part = Board::open(&d).unwrap().expect("board exists");
         assert_eq!(part.find(22), Some(b));
+        assert_eq!(part.dt_ns(), 1_000_000);
         let seen = part.wake_word(a);
         let t = std::thread::spawn(move || {
             part.sleep(a, seen, Duration::from_secs(5));
@@ -370,7 +420,7 @@ mod tests {
         master.ring(b, 7);
         let mut all = false;
         for _ in 0..500 {
-            if master.wait_acks(Duration::from_millis(10)) {
+            if master.wait_acks(Duration::from_millis(10), Duration::ZERO) {
                 all = true;
                 break;
             }
@@ -387,11 +437,12 @@ mod tests {
     #[test]
     fn a_missing_ack_times_out_and_a_stale_board_is_removed() {
         let d = domain("stale");
-        let master = Board::create(&d).unwrap();
+        let master = Board::create(&d, 1_000_000).unwrap();
         let a = master.assign(5).unwrap();
         master.expect(1);
         master.ring(a, 0);
-        assert!(!master.wait_acks(Duration::from_millis(5)));
+        assert!(!master.wait_acks(Duration::from_millis(5), Duration::ZERO));
+        assert!(!master.wait_acks(Duration::from_millis(1), Duration::from_micros(200)));
         assert_eq!(master.acked(a), None);
         // a board whose master is alive stays
         assert!(!remove_stale(&d));

@@ -49,7 +49,7 @@
 
 use crate::doorbell::Board;
 use crate::node::{Ipc, Runtime};
-use crate::ports::{InputKind, Publisher, Subscriber};
+use crate::ports::Publisher;
 use crate::{ClockMode, RuntimeError, StopFlag, Tick};
 use handarm_msgs::codes::AckKind;
 use handarm_msgs::{FixedName, SimAck, SimClock};
@@ -84,6 +84,8 @@ pub struct LockstepMaster {
     k: u64,
     dt_ns: u64,
     timeout: Duration,
+    /// how long [`Self::step`] spins for the acks before it sleeps
+    spin: Duration,
 }
 
 impl std::fmt::Debug for LockstepMaster {
@@ -102,7 +104,7 @@ impl LockstepMaster {
         let names = rt.names();
         let acks = rt.raw_subscriber::<SimAck>(&names.sim_ack())?;
         let clock = rt.publisher::<SimClock>(&names.sim_clock())?;
-        let board = Board::create(names.domain())?;
+        let board = Board::create(names.domain(), dt_ns)?;
         Ok(Self {
             rt: rt.clone(),
             clock,
@@ -113,7 +115,16 @@ impl LockstepMaster {
             k: 0,
             dt_ns,
             timeout,
+            spin: Duration::ZERO,
         })
+    }
+
+    /// Lets [`Self::step`] spin up to `spin` for the acks before it sleeps (default zero).
+    /// A spinning master answers an ack at once instead of after a wake-up (microseconds
+    /// on a virtual machine), but holds a CPU the participants may need: worth it when the
+    /// participants have the other CPUs to themselves.
+    pub fn set_spin(&mut self, spin: Duration) {
+        self.spin = spin;
     }
 
     /// The tick about to run: publish sensors stamped with its `t_ns`, then call
@@ -195,7 +206,7 @@ impl LockstepMaster {
         }
         let start = Instant::now();
         loop {
-            if self.board.wait_acks(SLICE) || self.missing(k) == 0 {
+            if self.board.wait_acks(SLICE, self.spin) || self.missing(k) == 0 {
                 break;
             }
             // a participant that said bye instead of acking is not waited for
@@ -310,7 +321,6 @@ pub struct LockstepParticipant {
     fixed: FixedName,
     id: u64,
     period: u32,
-    clock: Subscriber<SimClock>,
     ack: Publisher<SimAck>,
     domain: String,
     /// The board and this participant's slot, once the master has given one.
@@ -337,7 +347,6 @@ impl LockstepParticipant {
     pub fn new(rt: &Runtime, period_ticks: u32, timeout: Duration) -> Result<Self, RuntimeError> {
         let names = rt.names();
         let name = rt.process().to_owned();
-        let clock = rt.subscriber::<SimClock>(&names.sim_clock(), InputKind::Sensor)?;
         let ack = rt.publisher::<SimAck>(&names.sim_ack())?;
         static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
         let id = ((std::process::id() as u64) << 32)
@@ -347,7 +356,6 @@ impl LockstepParticipant {
             name,
             id,
             period: period_ticks.max(1),
-            clock,
             ack,
             domain: names.domain().to_owned(),
             board: None,
@@ -399,14 +407,15 @@ impl LockstepParticipant {
             if let Some(due) = board.due(slot)
                 && self.last_tick.is_none_or(|last| due > last)
             {
-                // the master publishes the clock before it rings
-                match self.clock.latest()?.copied() {
-                    Some(c) if c.tick == due => return Ok(Some(c)),
-                    _ => {
-                        std::thread::yield_now();
-                        continue;
-                    }
-                }
+                // the tick from the board, not from a `sim/clock` sample: one receive less
+                // per cycle (the clock topic is for observers: recorder, tests)
+                let dt_ns = board.dt_ns();
+                return Ok(Some(SimClock {
+                    tick: due,
+                    t_ns: due * dt_ns,
+                    dt_ns,
+                    ..Default::default()
+                }));
             }
             let wait = self
                 .timeout
