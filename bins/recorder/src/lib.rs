@@ -13,7 +13,8 @@
 //!   into a batch and acks at once; JSON encoding, compression and file writes happen in the
 //!   [`writer`] thread;
 //! - real time: it drains at [`REALTIME_HZ`] on absolute deadlines, drain loop and writer
-//!   thread under `SCHED_IDLE` (see [`writer`]).
+//!   thread under `SCHED_IDLE`, compression in the writer thread (no zstd workers at normal
+//!   priority; see [`writer`]).
 //!
 //! Lost samples (a tap drained too late, or samples published before it connected) are
 //! counted per channel from sequence gaps and reported in the `recording` metadata and the

@@ -9,11 +9,18 @@
 //!
 //! Real time: the writer thread and the drain loop both run under `SCHED_IDLE` (only on CPU
 //! time no other thread wants; see [`lower_priority`]), so draining, encoding and
-//! compression never delay a controller's wake-up. The taps' buffers (64 samples, 64 ms of
-//! a 1 kHz topic) absorb a drain delayed by busy CPUs; what they cannot is counted as lost.
-//! Measured (`cargo bench -p handarm-recorder --bench overhead`, 3 runs each, load ~1):
-//! controllers' window lateness p99, median 18.7 us recorded vs 15.5 us not (1.21x) with the
-//! drain idle-class, against 21.3 vs 15.7 us (1.36x) with the drain at nice 10.
+//! compression never delay a controller's wake-up. zstd compresses in the writer thread
+//! itself (`ZSTD_THREADS` = 0): the mcap crate's default worker threads are started by the
+//! thread that opens the file and ran at normal priority. The taps' buffers (64 samples,
+//! 64 ms of a 1 kHz topic) absorb a drain delayed by busy CPUs; what they cannot is counted
+//! as lost.
+//!
+//! Measured (`cargo bench -p handarm-recorder --bench overhead`, controllers' window lateness
+//! p99, median over runs, recorded / not recorded, 2 cores): 1.33x (20.6 vs 15.5 us, 4 runs)
+//! with the zstd workers at normal priority; without them 1.02x (16.3 vs 16.0 us, 4 runs).
+//! Diagnostic splits (`HANDARM_RECORDER_DIAG`, see `Diag`), 3 runs each: drained but
+//! discarded 0.93x, encoded but not written 0.96x, i.e. within the run-to-run spread: the
+//! draining and the JSON encoding (idle-class) cost the controllers nothing measurable.
 //!
 //! Lockstep hands batches over through a bounded queue, so a writer that falls behind slows
 //! simulated time down instead of growing without bound (and the file is complete when the
@@ -47,6 +54,12 @@ const SCENE_PERIOD_NS: u64 = 1_000_000_000;
 /// zstd level: the fastest; level 3 made the full lockstep run's file no smaller (85 vs 77
 /// MB with these chunks) and its writer slower.
 const ZSTD_LEVEL: u32 = 1;
+/// zstd worker threads: none, compression runs in the writer thread. The mcap crate's
+/// default (one worker per physical CPU) starts the workers from the thread that opens the
+/// file, at normal priority: they did a third of the recorder's CPU work outside
+/// `SCHED_IDLE`, next to the controllers (lateness p99 1.33x recorded/not, against 1.02x
+/// without them; see the module docs).
+const ZSTD_THREADS: u32 = 0;
 /// Uncompressed chunk size: a few MB compress better than the crate's default 768 KiB.
 const CHUNK_BYTES: u64 = 4 << 20;
 /// Topic of the frame transforms.
@@ -189,6 +202,46 @@ impl std::fmt::Debug for WriterHandle {
 
 type Mcap = mcap::Writer<BufWriter<File>>;
 
+/// Diagnostic only, for splitting the recorder's cost on the control loops (the overhead
+/// bench run with `HANDARM_RECORDER_DIAG` set): what the writer does with the samples. Never
+/// set in a real run; an unknown value is the full recording.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Diag {
+    /// Everything written (the default).
+    Full,
+    /// `discard`: the samples are drained and handed to the writer, which drops them (an
+    /// empty recording).
+    Discard,
+    /// `encode`: encoded, but neither compressed nor written (an empty recording).
+    EncodeOnly,
+}
+
+impl Diag {
+    fn from_env() -> Self {
+        match std::env::var("HANDARM_RECORDER_DIAG").as_deref() {
+            Ok("discard") => Diag::Discard,
+            Ok("encode") => Diag::EncodeOnly,
+            _ => Diag::Full,
+        }
+    }
+}
+
+/// Writes one message unless the diagnostic mode says encode only.
+fn put(
+    w: &mut Mcap,
+    diag: Diag,
+    path: &std::path::Path,
+    header: &MessageHeader,
+    data: &[u8],
+) -> Result<(), RecorderError> {
+    if diag == Diag::EncodeOnly {
+        std::hint::black_box(data);
+        return Ok(());
+    }
+    w.write_to_known_channel(header, data)
+        .map_err(mcap_err(path, "message"))
+}
+
 fn mcap_err(
     path: &std::path::Path,
     what: &'static str,
@@ -210,6 +263,7 @@ pub fn spawn(setup: WriterSetup) -> Result<WriterHandle, RecorderError> {
         .compression(Some(mcap::Compression::Zstd))
         .compression_level(ZSTD_LEVEL)
         .chunk_size(Some(CHUNK_BYTES))
+        .compression_threads(ZSTD_THREADS)
         .profile("")
         .library("handarm-recorder");
     let mut w = opts
@@ -330,6 +384,7 @@ pub fn spawn(setup: WriterSetup) -> Result<WriterHandle, RecorderError> {
         scene_messages: 0,
         tf_seq: 0,
         description: description.map(|d| (description_channel, d)),
+        diag: Diag::from_env(),
     };
     let (tx, rx) = if setup.lockstep {
         let (t, r) = mpsc::sync_channel(LOCKSTEP_QUEUE);
@@ -451,6 +506,7 @@ struct State {
     tf_seq: u32,
     /// the robot description message, until written
     description: Option<(u16, Vec<u8>)>,
+    diag: Diag,
 }
 
 #[derive(Serialize)]
@@ -496,6 +552,9 @@ impl State {
                     mut recs,
                     hold_from,
                 } => {
+                    if self.diag == Diag::Discard {
+                        recs.clear();
+                    }
                     self.pending.append(&mut recs);
                     let _ = back.send(recs);
                     self.write_due(hold_from)?;
@@ -575,9 +634,7 @@ impl State {
                 log_time: h.stamp_ns,
                 publish_time: h.stamp_ns,
             };
-            self.w
-                .write_to_known_channel(&header, &data)
-                .map_err(mcap_err(&self.path, "message"))?;
+            put(&mut self.w, self.diag, &self.path, &header, &data)?;
         }
         self.json.clear();
         serde_json::to_writer(&mut self.json, &r.msg).map_err(|source| RecorderError::Json {
@@ -590,9 +647,7 @@ impl State {
             log_time: h.stamp_ns,
             publish_time: h.stamp_ns,
         };
-        self.w
-            .write_to_known_channel(&header, &self.json)
-            .map_err(mcap_err(&self.path, "message"))?;
+        put(&mut self.w, self.diag, &self.path, &header, &self.json)?;
         self.written[ch] += 1;
         match &r.msg {
             AnyMsg::ArmJointState(m) => self.q[..6].copy_from_slice(&m.q),
@@ -657,9 +712,7 @@ impl State {
                 log_time: ns,
                 publish_time: ns,
             };
-            self.w
-                .write_to_known_channel(&header, &self.json)
-                .map_err(mcap_err(&self.path, "message"))?;
+            put(&mut self.w, self.diag, &self.path, &header, &self.json)?;
             self.tf_seq = self.tf_seq.wrapping_add(1);
             self.tf_messages += 1;
         }
@@ -680,9 +733,7 @@ impl State {
             log_time: ns,
             publish_time: ns,
         };
-        self.w
-            .write_to_known_channel(&header, &data)
-            .map_err(mcap_err(&self.path, "message"))?;
+        put(&mut self.w, self.diag, &self.path, &header, &data)?;
         self.scene_messages += 1;
         Ok(())
     }
