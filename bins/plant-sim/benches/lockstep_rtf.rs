@@ -1,6 +1,7 @@
 //! Real-time factor of `plant-sim` in lockstep (issue 5): the full thesis scene, controllers
 //! replaced by one participant that acks every 1 ms tick (with a small closed-loop command),
-//! for 5 s simulated. Also printed, for comparison: plant-sim alone in lockstep (no
+//! for 5 s simulated, with the master sleeping on the acks and with it spinning for them
+//! (`--lockstep-spin-us 50`). Also printed, for comparison: plant-sim alone in lockstep (no
 //! participant: publishing and clock without waits), and the bare `Plant` in this process
 //! (no I/O at all: the ceiling). Target >= 20x.
 //!
@@ -30,9 +31,10 @@ fn plant_log_rtf(log: &str) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-fn with_participant(round: usize) -> (f64, f64) {
-    let domain = Domain::new(&format!("rtf{round}"));
+fn with_participant(round: usize, spin_us: u64) -> (f64, f64) {
+    let domain = Domain::new(&format!("rtf{round}-{spin_us}"));
     let dur = SIM_S.to_string();
+    let spin = spin_us.to_string();
     let mut sim = PlantSim::spawn(
         &domain.0,
         &thesis_scene(),
@@ -47,6 +49,8 @@ fn with_participant(round: usize) -> (f64, f64) {
             &dur,
             "--log-format",
             "json",
+            "--lockstep-spin-us",
+            &spin,
         ],
     );
     let seen = participate(
@@ -107,11 +111,15 @@ fn main() {
     println!("bare Plant::tick in-process, 1 ms ticks:            RTF {b:6.2}x");
     let a = alone();
     println!("plant-sim lockstep, no participant (plant-sim log):  RTF {a:6.2}x");
-    for round in 0..3 {
-        let (p, l) = with_participant(round);
-        println!(
-            "plant-sim lockstep + 1 acking participant, round {round}: RTF {p:6.2}x (participant), {l:6.2}x (plant-sim log)"
-        );
+    // the master sleeping on the acks (the whole system's setting: ten participants on two
+    // CPUs), then spinning up to 50 us for them (one participant: the other CPU is its own)
+    for spin_us in [0, 50] {
+        for round in 0..3 {
+            let (p, l) = with_participant(round, spin_us);
+            println!(
+                "plant-sim lockstep + 1 acking participant, master spin {spin_us:2} us, round {round}: RTF {p:6.2}x (participant), {l:6.2}x (plant-sim log)"
+            );
+        }
     }
     println!("target >= 20x");
 }

@@ -69,6 +69,9 @@ impl Inertia0 {
 /// Per-body scratch values, base frame.
 #[derive(Debug, Clone, Copy)]
 struct Scratch {
+    /// `sin q`, `cos q` of the cached configuration
+    sn: f64,
+    cs: f64,
     rot: Matrix3<f64>,
     o: Vector3<f64>,
     /// Plücker axis: direction and moment `o x s`
@@ -92,6 +95,33 @@ pub struct FastTree {
     /// configuration the poses in `s` belong to
     q_cached: DVector<f64>,
     valid: bool,
+    /// pose updates since `sin q`, `cos q` were last evaluated exactly
+    since_exact: u32,
+}
+
+/// Pose updates between exact `sin_cos` evaluations (in between, the angle-addition step
+/// of [`advance_sin_cos`] carries them; its round-off grows by ~1e-16 per update).
+const EXACT_EVERY: u32 = 256;
+/// Largest joint-angle change carried by the angle-addition step, rad.
+const MAX_STEP: f64 = 0.05;
+
+/// `(sin(q + d), cos(q + d))` from `(sin q, cos q)` for a small `d` (|d| <= [`MAX_STEP`]):
+/// Taylor series of `sin d` to d^7 and of `cos d` to d^8 (truncation below 1e-17), then the
+/// angle-addition formulas. A 10 kHz step moves a joint by milliradians, and this is a few
+/// multiplications where `sin_cos` is a libm call (a fifth of the pose pass).
+fn advance_sin_cos(sn: f64, cs: f64, d: f64) -> (f64, f64) {
+    // Horner form with the factorials' reciprocals as constants (no divisions)
+    const S3: f64 = -1.0 / 6.0;
+    const S5: f64 = 1.0 / 120.0;
+    const S7: f64 = -1.0 / 5040.0;
+    const C2: f64 = -0.5;
+    const C4: f64 = 1.0 / 24.0;
+    const C6: f64 = -1.0 / 720.0;
+    const C8: f64 = 1.0 / 40320.0;
+    let d2 = d * d;
+    let sd = d + d * d2 * (S3 + d2 * (S5 + d2 * S7));
+    let cd = 1.0 + d2 * (C2 + d2 * (C4 + d2 * (C6 + d2 * C8)));
+    (sn * cd + cs * sd, cs * cd - sn * sd)
 }
 
 impl FastTree {
@@ -119,6 +149,8 @@ impl FastTree {
         let n = bodies.len();
         let z = Vector3::zeros();
         let zero = Scratch {
+            sn: 0.0,
+            cs: 1.0,
             rot: Matrix3::identity(),
             o: z,
             s: z,
@@ -137,6 +169,7 @@ impl FastTree {
             s: vec![zero; n],
             q_cached: DVector::zeros(n),
             valid: false,
+            since_exact: 0,
         }
     }
 
@@ -182,9 +215,20 @@ impl FastTree {
         if self.valid && self.q_cached == *q {
             return;
         }
+        let incremental = self.valid
+            && self.since_exact < EXACT_EVERY
+            && q.iter()
+                .zip(self.q_cached.iter())
+                .all(|(a, b)| (a - b).abs() <= MAX_STEP);
+        self.since_exact = if incremental { self.since_exact + 1 } else { 0 };
         for i in 0..self.bodies.len() {
             let b = &self.bodies[i];
-            let (sn, cs) = q[i].sin_cos();
+            let (sn, cs) = if incremental {
+                let sc = &self.s[i];
+                advance_sin_cos(sc.sn, sc.cs, q[i] - self.q_cached[i])
+            } else {
+                q[i].sin_cos()
+            };
             let local = b.r0 + b.r0k * sn + b.r0k2 * (1.0 - cs);
             let (rot, o) = match b.parent {
                 Some(p) => {
@@ -198,6 +242,8 @@ impl FastTree {
             let ic = rot * b.inertia * rot.transpose();
             let i0 = ic + (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * b.mass;
             let sc = &mut self.s[i];
+            sc.sn = sn;
+            sc.cs = cs;
             sc.rot = rot;
             sc.o = o;
             sc.s = s;
@@ -320,6 +366,43 @@ impl Dynamics for FastTree {
 mod tests {
     use super::*;
     use crate::noise::SplitMix64;
+
+    #[test]
+    fn angle_addition_tracks_sin_cos() {
+        let mut rng = SplitMix64::new(11);
+        for _ in 0..1000 {
+            let q = 6.0 * rng.next_f64() - 3.0;
+            let d = MAX_STEP * (2.0 * rng.next_f64() - 1.0);
+            let (s, c) = advance_sin_cos(q.sin(), q.cos(), d);
+            assert!((s - (q + d).sin()).abs() < 4e-16, "sin at {q} + {d}");
+            assert!((c - (q + d).cos()).abs() < 4e-16, "cos at {q} + {d}");
+        }
+    }
+
+    #[test]
+    fn incremental_poses_stay_within_round_off_of_exact_ones() {
+        let model = handarm_model::HandArm::load_shipped().expect("shipped model");
+        let mut fast = FastTree::new(&model.dynamics);
+        let mut exact = FastTree::new(&model.dynamics);
+        let n = model.dynamics.dof();
+        let mut rng = SplitMix64::new(5);
+        let mut q = DVector::from_fn(n, |_, _| 2.0 * rng.next_f64() - 1.0);
+        let mut worst: f64 = 0.0;
+        for step in 0..3 * EXACT_EVERY {
+            // small steps, as a 10 kHz integration makes (and one jump past MAX_STEP)
+            let jump = if step == 100 { 0.3 } else { 1e-3 };
+            q.iter_mut()
+                .for_each(|x| *x += jump * (2.0 * rng.next_f64() - 1.0));
+            fast.update(&q);
+            exact.valid = false;
+            exact.update(&q);
+            for i in 0..n {
+                worst = worst.max((fast.frame(i).0 - exact.frame(i).0).amax());
+            }
+        }
+        assert!(worst < 1e-13, "rotations drift by {worst}");
+        assert!(worst > 0.0, "the incremental path never ran");
+    }
 
     #[test]
     fn agrees_with_the_model_tree() {
