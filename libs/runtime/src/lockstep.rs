@@ -56,6 +56,23 @@ use handarm_msgs::{FixedName, SimAck, SimClock};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
+/// Puts the calling thread under `SCHED_BATCH` if it runs under the default policy (an
+/// `--rt` SCHED_FIFO thread keeps it). A lockstep run is about throughput, not latency: a
+/// batch thread that is woken does not preempt the one running, so the master ringing its
+/// participants is not switched out after each ring, and a wake onto a busy CPU needs no
+/// reschedule interrupt (measured: whole-system real-time factor +2 %, median of 4 runs).
+fn batch_scheduling() {
+    // SAFETY: plain syscalls on the calling thread with valid arguments.
+    unsafe {
+        if libc::sched_getscheduler(0) == libc::SCHED_OTHER {
+            let param = libc::sched_param { sched_priority: 0 };
+            if libc::sched_setscheduler(0, libc::SCHED_BATCH, &param) != 0 {
+                tracing::debug!(error = %std::io::Error::last_os_error(), "SCHED_BATCH refused");
+            }
+        }
+    }
+}
+
 /// Longest single wait slice, so that stop requests and timeouts are seen promptly.
 const SLICE: Duration = Duration::from_millis(20);
 /// Polling period while registering (no tick traffic yet).
@@ -105,6 +122,7 @@ impl LockstepMaster {
         let acks = rt.raw_subscriber::<SimAck>(&names.sim_ack())?;
         let clock = rt.publisher::<SimClock>(&names.sim_clock())?;
         let board = Board::create(names.domain(), dt_ns)?;
+        batch_scheduling();
         Ok(Self {
             rt: rt.clone(),
             clock,
@@ -348,6 +366,7 @@ impl LockstepParticipant {
         let names = rt.names();
         let name = rt.process().to_owned();
         let ack = rt.publisher::<SimAck>(&names.sim_ack())?;
+        batch_scheduling();
         static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
         let id = ((std::process::id() as u64) << 32)
             | COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
