@@ -609,19 +609,22 @@ impl State {
     }
 
     fn write_due(&mut self, hold_from: Option<u64>) -> Result<(), RecorderError> {
+        // (stamp, channel, seq) is unique per sample, so the unstable in-place sort gives the
+        // same order as a stable one without copying every sample through a scratch buffer.
         let key = |r: &Rec| (r.msg.header().stamp_ns, r.ch, r.msg.header().seq);
-        self.pending.sort_by_key(key);
+        self.pending.sort_unstable_by_key(key);
         let cut = match hold_from {
             Some(t) => self
                 .pending
                 .partition_point(|r| r.msg.header().stamp_ns < t),
             None => self.pending.len(),
         };
-        let due: Vec<Rec> = self.pending.drain(..cut).collect();
-        for r in &due {
-            self.write(r)?;
-        }
-        Ok(())
+        // written in place, then dropped from the front: no copy, no allocation per batch
+        let pending = std::mem::take(&mut self.pending);
+        let written = pending[..cut].iter().try_for_each(|r| self.write(r));
+        self.pending = pending;
+        self.pending.drain(..cut);
+        written
     }
 
     fn write(&mut self, r: &Rec) -> Result<(), RecorderError> {
