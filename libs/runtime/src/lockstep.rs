@@ -9,7 +9,9 @@
 //! or before t_k) and integrates to t_(k+1).
 //!
 //! **Participant** (controllers): registers its name and period in ticks on `sim/ack`, gets
-//! a slot on the board, waits for its ring, runs one cycle with the [`Tick`] of k (inputs
+//! a slot on the board, waits for its ring (the board says k, and t_k = k dt from the tick
+//! period in its header: participants do not read `sim/clock`, which is for observers such
+//! as the recorder), runs one cycle with the [`Tick`] of k (inputs
 //! picked by [`InputKind`](crate::InputKind)), publishes outputs stamped t_k, acks k on the
 //! board (the last ack of a tick wakes the master); says bye on `sim/ack` on an orderly
 //! exit. Why a futex board and not iceoryx2 events: see the `doorbell` module.
