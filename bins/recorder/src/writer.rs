@@ -17,10 +17,15 @@
 //!
 //! Measured (`cargo bench -p handarm-recorder --bench overhead`, controllers' window lateness
 //! p99, median over runs, recorded / not recorded, 2 cores): 1.33x (20.6 vs 15.5 us, 4 runs)
-//! with the zstd workers at normal priority; without them 1.02x (16.3 vs 16.0 us, 4 runs).
+//! with the zstd workers at normal priority. Without them, four sets: 1.02x (4 runs), 1.07x,
+//! 1.14x, 1.01x (5 runs each); all 19 runs pooled 16.7 vs 16.0 us, 1.04x. The set-to-set
+//! spread comes mostly from the unrecorded runs (13.9-23.0 us; recorded 15.3-18.3 us).
 //! Diagnostic splits (`HANDARM_RECORDER_DIAG`, see `Diag`), 3 runs each: drained but
-//! discarded 0.93x, encoded but not written 0.96x, i.e. within the run-to-run spread: the
-//! draining and the JSON encoding (idle-class) cost the controllers nothing measurable.
+//! discarded 0.93x, encoded but not written 0.96x, i.e. within the spread. What is left is
+//! the recorder's CPU time (`perf stat`: about 9 % of a core; `perf record`: about half of
+//! it zstd, the rest JSON encoding, `/tf`, sorting and the taps): a controller that wakes on
+//! a core running the idle-class recorder preempts it at once, but pays the switch (the
+//! writer is preempted a few hundred times a second, of about 10 000 controller wake-ups).
 //!
 //! Lockstep hands batches over through a bounded queue, so a writer that falls behind slows
 //! simulated time down instead of growing without bound (and the file is complete when the
