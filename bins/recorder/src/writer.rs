@@ -17,9 +17,10 @@
 //!
 //! Measured (`cargo bench -p handarm-recorder --bench overhead`, controllers' window lateness
 //! p99, median over runs, recorded / not recorded, 2 cores): 1.33x (20.6 vs 15.5 us, 4 runs)
-//! with the zstd workers at normal priority. Without them, four sets: 1.02x (4 runs), 1.07x,
-//! 1.14x, 1.01x (5 runs each); all 19 runs pooled 16.7 vs 16.0 us, 1.04x. The set-to-set
-//! spread comes mostly from the unrecorded runs (13.9-23.0 us; recorded 15.3-18.3 us).
+//! with the zstd workers at normal priority. Without them, five sets: 1.02x (4 runs), 1.07x,
+//! 1.14x, 1.01x, 1.07x (5 runs each); all 24 runs pooled 16.7 vs 15.8 us, 1.06x. The
+//! set-to-set spread comes mostly from the unrecorded runs (13.9-23.0 us; recorded
+//! 15.3-18.3 us).
 //! Diagnostic splits (`HANDARM_RECORDER_DIAG`, see `Diag`), 3 runs each: drained but
 //! discarded 0.93x, encoded but not written 0.96x, i.e. within the spread. What is left is
 //! the recorder's CPU time (`perf stat`: about 9 % of a core; `perf record`: about half of
