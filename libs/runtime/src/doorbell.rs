@@ -40,8 +40,8 @@ use std::time::Duration;
 
 use crate::RuntimeError;
 
-/// Layout version of the board (`"hdmbell"` + version 3).
-pub(crate) const MAGIC: u64 = 0x6864_6d62_656c_6c03;
+/// Layout version of the board (`"hdmbell"` + version 2).
+pub(crate) const MAGIC: u64 = 0x6864_6d62_656c_6c02;
 /// Participants a lockstep run can have.
 pub(crate) const SLOTS: usize = 32;
 /// "Not yet" value of `due` and `acked`.
