@@ -70,11 +70,7 @@ fn a_task_file_with_an_unknown_phase_fails_naming_it() {
         "the error must name the unknown phase:\n{all}"
     );
     assert!(run.wall < Duration::from_secs(20), "took {:?}", run.wall);
-    assert!(
-        s.shm_leftovers().is_empty(),
-        "left in /dev/shm: {:?}",
-        s.shm_leftovers()
-    );
+    s.assert_no_shm_leftovers();
 }
 
 /// Replaces the value of the first `kind = "..."` line.

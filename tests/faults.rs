@@ -44,11 +44,7 @@ fn killing_an_llc_finger_makes_its_vllc_safe_and_the_launcher_name_it() {
         "launcher stderr must name the child and its status:\n{err}"
     );
     drop(obs);
-    assert!(
-        s.shm_leftovers().is_empty(),
-        "left in /dev/shm: {:?}",
-        s.shm_leftovers()
-    );
+    s.assert_no_shm_leftovers();
 }
 
 #[test]
@@ -84,9 +80,5 @@ fn a_nan_palm_goal_is_rejected_and_llc_arm_goes_safe() {
     assert_eq!(out.status.code(), Some(130), "Ctrl-C ends the run with 130");
     drop(goal);
     drop(obs);
-    assert!(
-        s.shm_leftovers().is_empty(),
-        "left in /dev/shm: {:?}",
-        s.shm_leftovers()
-    );
+    s.assert_no_shm_leftovers();
 }

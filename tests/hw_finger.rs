@@ -70,11 +70,7 @@ fn thesis_task_completes_with_finger_1_on_the_servo_bus() {
     assert_eq!(bus["fault"], Value::Null);
     let rate = bus["rate_hz"].as_f64().unwrap();
     assert!(rate >= 900.0, "bus cycle rate {rate} Hz");
-    assert!(
-        s.shm_leftovers().is_empty(),
-        "left in /dev/shm: {:?}",
-        s.shm_leftovers()
-    );
+    s.assert_no_shm_leftovers();
 }
 
 #[test]
@@ -113,11 +109,7 @@ fn crc_errors_below_the_threshold_are_survived_and_counted() {
         "{counted} counted of {corrupted} corrupted"
     );
     drop(obs);
-    assert!(
-        s.shm_leftovers().is_empty(),
-        "left in /dev/shm: {:?}",
-        s.shm_leftovers()
-    );
+    s.assert_no_shm_leftovers();
 }
 
 #[test]
@@ -153,9 +145,5 @@ fn a_dead_servo_latches_safe_and_the_launcher_names_vllc_finger_1() {
         "the fault is named in the log"
     );
     drop(obs);
-    assert!(
-        s.shm_leftovers().is_empty(),
-        "left in /dev/shm: {:?}",
-        s.shm_leftovers()
-    );
+    s.assert_no_shm_leftovers();
 }

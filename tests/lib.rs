@@ -91,6 +91,12 @@ impl Scratch {
             .unwrap_or_default()
     }
 
+    /// Fails the test naming every file of this domain still in /dev/shm.
+    pub fn assert_no_shm_leftovers(&self) {
+        let left = self.shm_leftovers();
+        assert!(left.is_empty(), "left in /dev/shm: {left:?}");
+    }
+
     /// The launcher's command for `launch_file` (relative to the workspace root).
     pub fn command(&self, launch_file: &str, extra: &[&str]) -> Command {
         let mut c = Command::new(bin_dir().join("handarm-launch"));

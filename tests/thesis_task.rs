@@ -72,11 +72,7 @@ fn lockstep_task_meets_the_bounds_and_repeats_byte_for_byte() {
         run.wall.as_secs_f64(),
         sim / run.wall.as_secs_f64()
     );
-    assert!(
-        a.shm_leftovers().is_empty(),
-        "left in /dev/shm: {:?}",
-        a.shm_leftovers()
-    );
+    a.assert_no_shm_leftovers();
 
     let b = Scratch::new("lock-b");
     let again = b.launch("launch/sim-lockstep.toml", &["--quiet"]);
@@ -145,9 +141,5 @@ fn real_time_task_completes() {
     }
     let loops = std::fs::read_to_string(s.run_dir().join("loops.json")).unwrap();
     eprintln!("real-time loop statistics: {loops}");
-    assert!(
-        s.shm_leftovers().is_empty(),
-        "left in /dev/shm: {:?}",
-        s.shm_leftovers()
-    );
+    s.assert_no_shm_leftovers();
 }
