@@ -1,7 +1,8 @@
 //! Real-time factor of `plant-sim` in lockstep (issue 5): the full thesis scene, controllers
 //! replaced by one participant that acks every 1 ms tick (with a small closed-loop command),
-//! for 5 s simulated, with the master sleeping on the acks and with it spinning for them
-//! (`--lockstep-spin-us 50`). Also printed, for comparison: plant-sim alone in lockstep (no
+//! for 5 s simulated, with the master sleeping on the acks, with it spinning for them
+//! (`--lockstep-spin-us 50`), and with the participant spinning for the ring too
+//! (`LockstepParticipant::set_spin`). Also printed, for comparison: plant-sim alone in lockstep (no
 //! participant: publishing and clock without waits), and the bare `Plant` in this process
 //! (no I/O at all: the ceiling). Target >= 20x.
 //!
@@ -31,8 +32,8 @@ fn plant_log_rtf(log: &str) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-fn with_participant(round: usize, spin_us: u64) -> (f64, f64) {
-    let domain = Domain::new(&format!("rtf{round}-{spin_us}"));
+fn with_participant(round: usize, spin_us: u64, part_spin_us: u64) -> (f64, f64) {
+    let domain = Domain::new(&format!("rtf{round}-{spin_us}-{part_spin_us}"));
     let dur = SIM_S.to_string();
     let spin = spin_us.to_string();
     let mut sim = PlantSim::spawn(
@@ -56,7 +57,10 @@ fn with_participant(round: usize, spin_us: u64) -> (f64, f64) {
     let seen = participate(
         &domain.0,
         "rtf-ctl",
-        Participant::acking(None, Duration::from_secs(2)),
+        Participant {
+            spin: Duration::from_micros(part_spin_us),
+            ..Participant::acking(None, Duration::from_secs(2))
+        },
     );
     let (status, log) = sim.wait(Duration::from_secs(60));
     assert!(status.success(), "{log}");
@@ -112,12 +116,13 @@ fn main() {
     let a = alone();
     println!("plant-sim lockstep, no participant (plant-sim log):  RTF {a:6.2}x");
     // the master sleeping on the acks (the whole system's setting: ten participants on two
-    // CPUs), then spinning up to 50 us for them (one participant: the other CPU is its own)
-    for spin_us in [0, 50] {
+    // CPUs), then spinning up to 50 us for them (one participant: the other CPU is its own),
+    // then the participant spinning up to 200 us for the ring as well
+    for (spin_us, part_spin_us) in [(0, 0), (50, 0), (50, 200)] {
         for round in 0..3 {
-            let (p, l) = with_participant(round, spin_us);
+            let (p, l) = with_participant(round, spin_us, part_spin_us);
             println!(
-                "plant-sim lockstep + 1 acking participant, master spin {spin_us:2} us, round {round}: RTF {p:6.2}x (participant), {l:6.2}x (plant-sim log)"
+                "plant-sim lockstep + 1 acking participant, spin master {spin_us:2} us / participant {part_spin_us:3} us, round {round}: RTF {p:6.2}x (participant), {l:6.2}x (plant-sim log)"
             );
         }
     }

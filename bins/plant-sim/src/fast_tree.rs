@@ -24,67 +24,164 @@ use handarm_model::Tree;
 use crate::dynamics::{Dynamics, TreeFactor};
 
 #[derive(Debug, Clone)]
-struct FastBody {
-    parent: Option<usize>,
+pub(crate) struct FastBody {
+    pub(crate) parent: Option<usize>,
     /// joint origin rotation and its products with the axis' cross matrix K:
     /// `r0 Rot(axis, q) = r0 + sin q (r0 K) + (1 - cos q) (r0 K^2)` (Rodrigues)
-    r0: Matrix3<f64>,
-    r0k: Matrix3<f64>,
-    r0k2: Matrix3<f64>,
-    p0: Vector3<f64>,
-    axis: Vector3<f64>,
-    mass: f64,
-    com: Vector3<f64>,
-    inertia: Matrix3<f64>,
+    pub(crate) r0: Matrix3<f64>,
+    pub(crate) r0k: Matrix3<f64>,
+    pub(crate) r0k2: Matrix3<f64>,
+    pub(crate) p0: Vector3<f64>,
+    pub(crate) axis: Vector3<f64>,
+    pub(crate) mass: f64,
+    pub(crate) com: Vector3<f64>,
+    pub(crate) inertia: Matrix3<f64>,
+}
+
+impl FastBody {
+    /// The constants of a model body.
+    pub(crate) fn from_model(b: &handarm_model::Body) -> Self {
+        let r0 = *b.origin.rotation.to_rotation_matrix().matrix();
+        let k = handarm_model::skew(&b.axis.into_inner());
+        FastBody {
+            parent: b.parent,
+            r0,
+            r0k: r0 * k,
+            r0k2: r0 * k * k,
+            p0: b.origin.translation.vector,
+            axis: b.axis.into_inner(),
+            mass: b.inertia.mass,
+            com: b.inertia.com,
+            inertia: b.inertia.inertia,
+        }
+    }
+
+    /// Pose of this body at `sin q`, `cos q` below its parent's pose (`None`: on the
+    /// base), with its Plücker axis and base-frame inertia, into `sc`.
+    pub(crate) fn pose(
+        &self,
+        sn: f64,
+        cs: f64,
+        parent: Option<(&Matrix3<f64>, &Vector3<f64>)>,
+        sc: &mut Scratch,
+    ) {
+        let local = self.r0 + self.r0k * sn + self.r0k2 * (1.0 - cs);
+        let (rot, o) = match parent {
+            Some((pr, po)) => (pr * local, po + pr * self.p0),
+            None => (local, self.p0),
+        };
+        let s = rot * self.axis;
+        let c = o + rot * self.com;
+        let ic = rot * self.inertia * rot.transpose();
+        let i0 = ic + (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * self.mass;
+        sc.sn = sn;
+        sc.cs = cs;
+        sc.rot = rot;
+        sc.o = o;
+        sc.s = s;
+        sc.so = o.cross(&s);
+        sc.body = Inertia0 {
+            m: self.mass,
+            h: c * self.mass,
+            i0,
+        };
+    }
 }
 
 /// Spatial inertia about the base origin, base axes: mass, first moment `m c`, rotational
 /// inertia about the origin.
 #[derive(Debug, Clone, Copy)]
-struct Inertia0 {
-    m: f64,
-    h: Vector3<f64>,
-    i0: Matrix3<f64>,
+pub(crate) struct Inertia0 {
+    pub(crate) m: f64,
+    pub(crate) h: Vector3<f64>,
+    pub(crate) i0: Matrix3<f64>,
 }
 
 impl Inertia0 {
-    fn zero() -> Self {
+    pub(crate) fn zero() -> Self {
         Self {
             m: 0.0,
             h: Vector3::zeros(),
             i0: Matrix3::zeros(),
         }
     }
-    fn add(&mut self, o: &Self) {
+    pub(crate) fn add(&mut self, o: &Self) {
         self.m += o.m;
         self.h += o.h;
         self.i0 += o.i0;
     }
     /// Momentum `(I0 w + h x v, m v - h x w)` of the motion `(w, v)`.
-    fn apply(&self, w: &Vector3<f64>, v: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    pub(crate) fn apply(&self, w: &Vector3<f64>, v: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
         (self.i0 * w + self.h.cross(v), self.m * v - self.h.cross(w))
     }
 }
 
 /// Per-body scratch values, base frame.
 #[derive(Debug, Clone, Copy)]
-struct Scratch {
+pub(crate) struct Scratch {
     /// `sin q`, `cos q` of the cached configuration
-    sn: f64,
-    cs: f64,
-    rot: Matrix3<f64>,
-    o: Vector3<f64>,
+    pub(crate) sn: f64,
+    pub(crate) cs: f64,
+    pub(crate) rot: Matrix3<f64>,
+    pub(crate) o: Vector3<f64>,
     /// Plücker axis: direction and moment `o x s`
-    s: Vector3<f64>,
-    so: Vector3<f64>,
-    body: Inertia0,
-    composite: Inertia0,
-    vw: Vector3<f64>,
-    vv: Vector3<f64>,
-    aw: Vector3<f64>,
-    av: Vector3<f64>,
-    fn_: Vector3<f64>,
-    ff: Vector3<f64>,
+    pub(crate) s: Vector3<f64>,
+    pub(crate) so: Vector3<f64>,
+    pub(crate) body: Inertia0,
+    pub(crate) composite: Inertia0,
+    pub(crate) vw: Vector3<f64>,
+    pub(crate) vv: Vector3<f64>,
+    pub(crate) aw: Vector3<f64>,
+    pub(crate) av: Vector3<f64>,
+    pub(crate) fn_: Vector3<f64>,
+    pub(crate) ff: Vector3<f64>,
+}
+
+impl Scratch {
+    pub(crate) fn zero() -> Self {
+        let z = Vector3::zeros();
+        Scratch {
+            sn: 0.0,
+            cs: 1.0,
+            rot: Matrix3::identity(),
+            o: z,
+            s: z,
+            so: z,
+            body: Inertia0::zero(),
+            composite: Inertia0::zero(),
+            vw: z,
+            vv: z,
+            aw: z,
+            av: z,
+            fn_: z,
+            ff: z,
+        }
+    }
+
+    /// One forward step of the RNEA of (2.14) with `qdd = 0`: this body's velocity and
+    /// acceleration from its parent's `(vw, vv, aw, av)` and its joint rate `qd`, then the
+    /// force `f = I A + V x* (I V)` it needs.
+    pub(crate) fn rnea_forward(
+        &mut self,
+        parent: (Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>),
+        qd: f64,
+    ) {
+        let (pw, pv, paw, pav) = parent;
+        let (jw, jv) = (self.s * qd, self.so * qd);
+        let (vw, vv) = (pw + jw, pv + jv);
+        // A = A_p + V x (S qd)
+        let aw = paw + vw.cross(&jw);
+        let av = pav + vw.cross(&jv) + vv.cross(&jw);
+        let (an, af) = self.body.apply(&aw, &av);
+        let (ln, lf) = self.body.apply(&vw, &vv);
+        // f = I A + V x* (I V)
+        self.fn_ = an + vw.cross(&ln) + vv.cross(&lf);
+        self.ff = af + vw.cross(&lf);
+        self.vw = vw;
+        self.vv = vv;
+        self.aw = aw;
+        self.av = av;
+    }
 }
 
 /// Mass matrix and bias of a revolute-joint tree in base-frame spatial algebra.
@@ -101,15 +198,15 @@ pub struct FastTree {
 
 /// Pose updates between exact `sin_cos` evaluations (in between, the angle-addition step
 /// of [`advance_sin_cos`] carries them; its round-off grows by ~1e-16 per update).
-const EXACT_EVERY: u32 = 256;
+pub(crate) const EXACT_EVERY: u32 = 256;
 /// Largest joint-angle change carried by the angle-addition step, rad.
-const MAX_STEP: f64 = 0.05;
+pub(crate) const MAX_STEP: f64 = 0.05;
 
 /// `(sin(q + d), cos(q + d))` from `(sin q, cos q)` for a small `d` (|d| <= [`MAX_STEP`]):
 /// Taylor series of `sin d` to d^7 and of `cos d` to d^8 (truncation below 1e-17), then the
 /// angle-addition formulas. A 10 kHz step moves a joint by milliradians, and this is a few
 /// multiplications where `sin_cos` is a libm call (a fifth of the pose pass).
-fn advance_sin_cos(sn: f64, cs: f64, d: f64) -> (f64, f64) {
+pub(crate) fn advance_sin_cos(sn: f64, cs: f64, d: f64) -> (f64, f64) {
     // Horner form with the factorials' reciprocals as constants (no divisions)
     const S3: f64 = -1.0 / 6.0;
     const S5: f64 = 1.0 / 120.0;
@@ -127,46 +224,11 @@ fn advance_sin_cos(sn: f64, cs: f64, d: f64) -> (f64, f64) {
 impl FastTree {
     /// Takes the bodies of a model tree.
     pub fn new(tree: &Tree) -> Self {
-        let bodies: Vec<FastBody> = tree
-            .bodies()
-            .iter()
-            .map(|b| {
-                let r0 = *b.origin.rotation.to_rotation_matrix().matrix();
-                let k = handarm_model::skew(&b.axis.into_inner());
-                FastBody {
-                    parent: b.parent,
-                    r0,
-                    r0k: r0 * k,
-                    r0k2: r0 * k * k,
-                    p0: b.origin.translation.vector,
-                    axis: b.axis.into_inner(),
-                    mass: b.inertia.mass,
-                    com: b.inertia.com,
-                    inertia: b.inertia.inertia,
-                }
-            })
-            .collect();
+        let bodies: Vec<FastBody> = tree.bodies().iter().map(FastBody::from_model).collect();
         let n = bodies.len();
-        let z = Vector3::zeros();
-        let zero = Scratch {
-            sn: 0.0,
-            cs: 1.0,
-            rot: Matrix3::identity(),
-            o: z,
-            s: z,
-            so: z,
-            body: Inertia0::zero(),
-            composite: Inertia0::zero(),
-            vw: z,
-            vv: z,
-            aw: z,
-            av: z,
-            fn_: z,
-            ff: z,
-        };
         Self {
             bodies,
-            s: vec![zero; n],
+            s: vec![Scratch::zero(); n],
             q_cached: DVector::zeros(n),
             valid: false,
             since_exact: 0,
@@ -222,37 +284,21 @@ impl FastTree {
                 .all(|(a, b)| (a - b).abs() <= MAX_STEP);
         self.since_exact = if incremental { self.since_exact + 1 } else { 0 };
         for i in 0..self.bodies.len() {
-            let b = &self.bodies[i];
             let (sn, cs) = if incremental {
                 let sc = &self.s[i];
                 advance_sin_cos(sc.sn, sc.cs, q[i] - self.q_cached[i])
             } else {
                 q[i].sin_cos()
             };
-            let local = b.r0 + b.r0k * sn + b.r0k2 * (1.0 - cs);
-            let (rot, o) = match b.parent {
+            let b = &self.bodies[i];
+            match b.parent {
                 Some(p) => {
-                    let sp = &self.s[p];
-                    (sp.rot * local, sp.o + sp.rot * b.p0)
+                    let (head, tail) = self.s.split_at_mut(i);
+                    let sp = &head[p];
+                    b.pose(sn, cs, Some((&sp.rot, &sp.o)), &mut tail[0]);
                 }
-                None => (local, b.p0),
-            };
-            let s = rot * b.axis;
-            let c = o + rot * b.com;
-            let ic = rot * b.inertia * rot.transpose();
-            let i0 = ic + (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * b.mass;
-            let sc = &mut self.s[i];
-            sc.sn = sn;
-            sc.cs = cs;
-            sc.rot = rot;
-            sc.o = o;
-            sc.s = s;
-            sc.so = o.cross(&s);
-            sc.body = Inertia0 {
-                m: b.mass,
-                h: c * b.mass,
-                i0,
-            };
+                None => b.pose(sn, cs, None, &mut self.s[i]),
+            }
         }
         self.q_cached.copy_from(q);
         self.valid = true;
@@ -313,7 +359,7 @@ impl Dynamics for FastTree {
         self.poses(q);
         let n = self.bodies.len();
         for i in 0..n {
-            let (pw, pv, paw, pav) = match self.bodies[i].parent {
+            let parent = match self.bodies[i].parent {
                 Some(p) => {
                     let sp = &self.s[p];
                     (sp.vw, sp.vv, sp.aw, sp.av)
@@ -326,24 +372,7 @@ impl Dynamics for FastTree {
                     -gravity,
                 ),
             };
-            let si = &self.s[i];
-            let (jw, jv) = (si.s * qd[i], si.so * qd[i]);
-            let (vw, vv) = (pw + jw, pv + jv);
-            // A = A_p + V x (S qd)
-            let aw = paw + vw.cross(&jw);
-            let av = pav + vw.cross(&jv) + vv.cross(&jw);
-            let (an, af) = si.body.apply(&aw, &av);
-            let (ln, lf) = si.body.apply(&vw, &vv);
-            // f = I A + V x* (I V)
-            let fnn = an + vw.cross(&ln) + vv.cross(&lf);
-            let ff = af + vw.cross(&lf);
-            let sc = &mut self.s[i];
-            sc.vw = vw;
-            sc.vv = vv;
-            sc.aw = aw;
-            sc.av = av;
-            sc.fn_ = fnn;
-            sc.ff = ff;
+            self.s[i].rnea_forward(parent, qd[i]);
         }
         for i in (0..n).rev() {
             let si = &self.s[i];

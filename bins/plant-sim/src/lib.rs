@@ -22,6 +22,7 @@ pub mod dynamics;
 mod error;
 pub mod fast_tree;
 pub mod finger;
+pub mod hand_tree;
 pub mod noise;
 pub mod object;
 pub mod plant;

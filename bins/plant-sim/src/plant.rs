@@ -25,8 +25,8 @@ use handarm_model::{Chain, HandArm, Tree, TreeWorkspace, skew};
 use crate::PlantError;
 use crate::contact::{TipContact, TipContactParams, TipState};
 use crate::dynamics::{Dynamics, JointParams, JointSpace};
-use crate::fast_tree::FastTree;
 use crate::finger::{FingerDrive, MotorParams, TendonParams};
+use crate::hand_tree::HandTree;
 use crate::noise::{SplitMix64, measure};
 use crate::object::{Ground, RigidBox};
 use crate::scene::{Scene, SensorConfig};
@@ -92,8 +92,9 @@ impl Dynamics for TreeDynamics {
 pub struct RobotParts {
     /// kinematics for the fingertips
     pub kinematics: Kinematics,
-    /// joint-space dynamics of the 22-joint tree (gravity in the arm base frame)
-    pub dynamics: FastTree,
+    /// rigid-body tree of the 22 joints (arm base frame): an arm chain of 6 carrying four
+    /// finger chains of 4
+    pub dynamics: Tree,
     /// tendon data per finger
     pub tendons: [TendonParams; 4],
     /// the finger motor model
@@ -162,7 +163,7 @@ pub struct Plant {
     gravity_base: Vector3<f64>,
     base: Isometry3<f64>,
     kin: Kinematics,
-    dynamics: FastTree,
+    dynamics: HandTree,
     joints: JointSpace,
     servo: ArmServo,
     gravity_torque: DVector<f64>,
@@ -223,7 +224,7 @@ impl RobotParts {
                 tool: model.tool,
                 fingers: model.fingers.clone(),
             },
-            dynamics: FastTree::new(&model.dynamics),
+            dynamics: model.dynamics.clone(),
             tendons,
             motor,
         }
@@ -244,27 +245,8 @@ impl Plant {
             tendons,
             motor,
         } = parts;
-        if dynamics.dof() != DOF {
-            return Err(PlantError::Model {
-                what: format!("tree has {} joints, the plant needs {DOF}", dynamics.dof()),
-            });
-        }
-        let want: Vec<Option<usize>> = (0..DOF)
-            .map(|i| match i {
-                0 => None,
-                1..=5 => Some(i - 1),
-                _ if (i - 6) % 4 == 0 => Some(5),
-                _ => Some(i - 1),
-            })
-            .collect();
-        if dynamics.parents() != want {
-            return Err(PlantError::Model {
-                what: format!(
-                    "tree parents {:?}, expected arm chain then 4 finger chains on the wrist",
-                    dynamics.parents()
-                ),
-            });
-        }
+        // checks the shape: an arm chain of 6, four finger chains of 4 on its last body
+        let dynamics = HandTree::new(&dynamics)?;
         let dt = scene.dt();
         let mut q0 = vec![0.0; DOF];
         q0[..6].copy_from_slice(&scene.arm.q0);

@@ -283,9 +283,25 @@ impl Board {
     }
 
     /// Participant: sleeps until slot `i` is rung (its wake word differs from `seen`) or
-    /// `wait` passed.
-    pub(crate) fn sleep(&self, i: usize, seen: u32, wait: Duration) {
+    /// `wait` passed. It first spins for up to `spin` (zero: not at all), which saves the
+    /// master a `FUTEX_WAKE` and the participant its wake-up latency when the ring comes
+    /// within microseconds.
+    pub(crate) fn sleep(&self, i: usize, seen: u32, wait: Duration, spin: Duration) {
         let s = &self.layout().slots[i];
+        if !spin.is_zero() {
+            let t0 = std::time::Instant::now();
+            loop {
+                for _ in 0..64 {
+                    if s.wake.load(Ordering::Acquire) != seen {
+                        return;
+                    }
+                    std::hint::spin_loop();
+                }
+                if t0.elapsed() >= spin.min(wait) {
+                    break;
+                }
+            }
+        }
         s.asleep.store(1, Ordering::SeqCst);
         if s.wake.load(Ordering::SeqCst) == seen {
             futex_wait(&s.wake, seen, wait);
@@ -402,7 +418,7 @@ mod tests {
         assert_eq!(part.dt_ns(), 1_000_000);
         let seen = part.wake_word(a);
         let t = std::thread::spawn(move || {
-            part.sleep(a, seen, Duration::from_secs(5));
+            part.sleep(a, seen, Duration::from_secs(5), Duration::ZERO);
             let due = part.due(a).unwrap();
             assert!(part.ack(a, due));
             assert!(
@@ -432,6 +448,36 @@ mod tests {
         let path = board_path(&d);
         drop(master);
         assert!(!path.exists(), "the master removes the board");
+    }
+
+    #[test]
+    fn a_spinning_participant_sees_the_ring_and_sleeps_when_none_comes() {
+        let d = domain("spin");
+        let master = Board::create(&d, 1_000_000).unwrap();
+        let a = master.assign(3).unwrap();
+        let part = Board::open(&d).unwrap().expect("board exists");
+        // no ring: the spin ends, then the sleep times out
+        let seen = part.wake_word(a);
+        let t0 = std::time::Instant::now();
+        part.sleep(a, seen, Duration::from_millis(20), Duration::from_millis(2));
+        assert!(t0.elapsed() >= Duration::from_millis(2));
+        assert_eq!(part.due(a), None);
+        // a ring inside the spin ends it (well before the 10 s spin would)
+        let seen = part.wake_word(a);
+        let t = std::thread::spawn(move || {
+            let t0 = std::time::Instant::now();
+            part.sleep(a, seen, Duration::from_secs(20), Duration::from_secs(10));
+            (t0.elapsed(), part.due(a))
+        });
+        std::thread::sleep(Duration::from_millis(20));
+        master.expect(1);
+        master.ring(a, 4);
+        let (took, due) = t.join().unwrap();
+        assert_eq!(due, Some(4));
+        assert!(
+            took < Duration::from_secs(5),
+            "the spin missed the ring: {took:?}"
+        );
     }
 
     #[test]

@@ -348,6 +348,8 @@ pub struct LockstepParticipant {
     timeout: Duration,
     last_tick: Option<u64>,
     last_register: Option<Instant>,
+    /// how long [`Self::next_tick`] spins for the ring before it sleeps
+    spin: Duration,
 }
 
 impl std::fmt::Debug for LockstepParticipant {
@@ -383,9 +385,18 @@ impl LockstepParticipant {
             timeout,
             last_tick: None,
             last_register: None,
+            spin: Duration::ZERO,
         };
         p.send(AckKind::Register, 0, 0)?;
         Ok(p)
+    }
+
+    /// Lets [`Self::next_tick`] spin up to `spin` for the master's ring before it sleeps
+    /// (default zero). The mirror of [`LockstepMaster::set_spin`]: worth it only when this
+    /// participant has a CPU to itself (one controller beside the plant on two CPUs);
+    /// with more participants than CPUs a spinning one takes the time the others need.
+    pub fn set_spin(&mut self, spin: Duration) {
+        self.spin = spin;
     }
 
     /// The period in ticks.
@@ -443,7 +454,7 @@ impl LockstepParticipant {
                 .saturating_sub(start.elapsed())
                 .min(SLICE)
                 .max(Duration::from_micros(100));
-            board.sleep(slot, seen, wait);
+            board.sleep(slot, seen, wait, self.spin);
         }
     }
 

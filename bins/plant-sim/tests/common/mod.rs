@@ -156,6 +156,8 @@ pub struct Participant {
     pub done_at: Option<u64>,
     /// the phase published from `done_at` on (`Done` or `Failed`)
     pub end_phase: TaskPhase,
+    /// spin this long for each ring before sleeping (`LockstepParticipant::set_spin`)
+    pub spin: Duration,
 }
 
 impl Participant {
@@ -169,6 +171,7 @@ impl Participant {
             nan_arm: false,
             done_at: None,
             end_phase: TaskPhase::Done,
+            spin: Duration::ZERO,
         }
     }
 }
@@ -207,6 +210,7 @@ pub fn participate(domain: &str, name: &str, how: Participant) -> Seen {
         .subscriber::<ProcessStatus>(&names.status("plant-sim"), InputKind::Sensor)
         .unwrap();
     let mut part = LockstepParticipant::new(&rt, 1, how.timeout).expect("participant");
+    part.set_spin(how.spin);
     let stop = StopFlag::new();
     let mut seen = Seen {
         stamps_ok: true,
