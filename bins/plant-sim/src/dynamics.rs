@@ -58,6 +58,14 @@ pub trait Dynamics {
     );
     /// gravitational potential energy, J (for energy checks)
     fn potential_energy(&mut self, q: &DVector<f64>, gravity: &Vector3<f64>) -> f64;
+    /// Solves `m x = b` in place (`b` becomes `x`) for the packed symmetric positive
+    /// definite `m` (the mass matrix with the implicit terms); `m` may be left factored or
+    /// as it was. By default [`TreeFactor::factor_in_place`] then [`TreeFactor::solve`].
+    fn factor_solve(&mut self, m: &mut TreeFactor, b: &mut [f64]) -> Result<(), PlantError> {
+        m.factor_in_place()?;
+        m.solve(b);
+        Ok(())
+    }
 }
 
 /// The smooth sign `s(x) = x / sqrt(1 + x^2)` of the regularized Coulomb friction and its
@@ -202,6 +210,11 @@ impl TreeFactor {
     pub fn row_mut(&mut self, k: usize) -> &mut [f64] {
         let (a, b) = (self.start[k], self.start[k + 1]);
         &mut self.vals[a..b]
+    }
+
+    /// Packed row `k` (see [`TreeFactor::row_mut`]).
+    pub fn row(&self, k: usize) -> &[f64] {
+        &self.vals[self.start[k]..self.start[k + 1]]
     }
 
     fn row_len(&self, k: usize) -> usize {
@@ -354,9 +367,12 @@ impl JointSpace {
     }
 
     /// Second half of a step: solve for the velocity increment, then semi-implicit Euler.
-    pub fn integrate(&mut self, dt: f64) -> Result<(), PlantError> {
-        self.factor.factor_in_place()?;
-        self.factor.solve(self.rhs.as_mut_slice());
+    pub fn integrate<D: Dynamics + ?Sized>(
+        &mut self,
+        dyn_: &mut D,
+        dt: f64,
+    ) -> Result<(), PlantError> {
+        dyn_.factor_solve(&mut self.factor, self.rhs.as_mut_slice())?;
         for i in 0..self.q.len() {
             self.qd[i] += dt * self.rhs[i];
             self.q[i] += dt * self.qd[i];
@@ -442,7 +458,7 @@ pub(crate) mod tests {
         let mut worst: f64 = 0.0;
         for k in 0..100_000 {
             js.assemble(&mut p, &g, &[0.0, 0.0], dt);
-            js.integrate(dt).expect("spd");
+            js.integrate(&mut p, dt).expect("spd");
             if k % 100 == 0 {
                 let e = js.kinetic_energy(&mut p) + p.potential_energy(&js.q, &g);
                 worst = worst.max((e - e0).abs());
@@ -472,7 +488,7 @@ pub(crate) mod tests {
         let mut min_q = f64::INFINITY;
         for _ in 0..100_000 {
             js.assemble(&mut p, &g, &[0.0, 0.0], dt);
-            js.integrate(dt).expect("spd");
+            js.integrate(&mut p, dt).expect("spd");
             min_q = min_q.min(js.q[0]);
         }
         // it swung, was damped, and the stop kept it near its limit

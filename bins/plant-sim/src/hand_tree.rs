@@ -35,6 +35,9 @@ const LANES: usize = 4;
 /// Joints of each finger chain.
 const LEVELS: usize = 4;
 
+/// Longest packed row of `M`: a fingertip joint, its 3 finger ancestors and the arm.
+const ROW: usize = LEVELS + ARM;
+
 /// Index of level `j` of finger `f` in the tree.
 const fn idx(f: usize, j: usize) -> usize {
     ARM + LEVELS * f + j
@@ -84,6 +87,15 @@ impl Mul for F4 {
     fn mul(self, o: F4) -> F4 {
         let (a, b) = (self.0, o.0);
         F4([a[0] * b[0], a[1] * b[1], a[2] * b[2], a[3] * b[3]])
+    }
+}
+
+impl std::ops::Div for F4 {
+    type Output = F4;
+    #[inline(always)]
+    fn div(self, o: F4) -> F4 {
+        let (a, b) = (self.0, o.0);
+        F4([a[0] / b[0], a[1] / b[1], a[2] / b[2], a[3] / b[3]])
     }
 }
 
@@ -348,6 +360,21 @@ pub struct HandTree {
     since_exact: u32,
     /// lane arithmetic in 256-bit registers (the CPU has AVX2 and FMA)
     wide: bool,
+    /// the factorization's storage (see [`HandFactor`])
+    factor: HandFactor,
+}
+
+/// `M = L^T L` of the hand-arm tree (Featherstone's branch-induced sparse factorization,
+/// as `dynamics::TreeFactor`, in the same packed row order), the finger rows in lanes.
+/// Eliminating a finger row updates its finger's rows above it and the arm rows; the four
+/// fingers' arm updates are summed over the lanes, then the arm block is factored in
+/// scalars.
+#[derive(Debug, Clone, Copy, Default)]
+struct HandFactor {
+    /// finger rows by level: `[L_kk, L_k,level j-1, ..., L_k,level 0, L_k,arm 5, ..., L_k,arm 0]`
+    fingers: [[F4; ROW]; LEVELS],
+    /// arm rows: `[L_ii, L_i,i-1, ..., L_i,0]`
+    arm: [[f64; ARM]; ARM],
 }
 
 impl HandTree {
@@ -398,6 +425,7 @@ impl HandTree {
             valid: false,
             since_exact: 0,
             wide: wide_lanes_available(),
+            factor: HandFactor::default(),
         })
     }
 
@@ -678,6 +706,186 @@ impl HandTree {
     }
 }
 
+impl HandTree {
+    /// Solves `m x = b` with the packed `m` of a [`TreeFactor`] (left as it is).
+    fn factor_solve_dispatch(&mut self, m: &TreeFactor, b: &mut [f64]) -> Result<(), PlantError> {
+        #[cfg(target_arch = "x86_64")]
+        if self.wide {
+            // SAFETY: `wide` is only set when the CPU has AVX2 and FMA
+            return unsafe { self.factor_solve_wide(m, b) };
+        }
+        self.factor_solve_lanes(m, b)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn factor_solve_wide(&mut self, m: &TreeFactor, b: &mut [f64]) -> Result<(), PlantError> {
+        self.factor_solve_lanes(m, b)
+    }
+
+    #[inline(always)]
+    fn factor_solve_lanes(&mut self, m: &TreeFactor, b: &mut [f64]) -> Result<(), PlantError> {
+        let hf = &mut self.factor;
+        for j in 0..LEVELS {
+            for f in 0..LANES {
+                for (t, v) in m.row(idx(f, j)).iter().enumerate() {
+                    hf.fingers[j][t].0[f] = *v;
+                }
+            }
+        }
+        for i in 0..ARM {
+            hf.arm[i][..=i].copy_from_slice(m.row(i));
+        }
+        // finger rows, tip level first; their updates of the arm rows summed in `delta`
+        // (one function per level: constant trip counts, unrolled, no bounds checks)
+        let mut delta = [[F4::default(); ARM]; ARM];
+        eliminate::<3>(hf, &mut delta)?;
+        eliminate::<2>(hf, &mut delta)?;
+        eliminate::<1>(hf, &mut delta)?;
+        eliminate::<0>(hf, &mut delta)?;
+        for i in 0..ARM {
+            for u in 0..=i {
+                hf.arm[i][u] -= delta[i][u].sum();
+            }
+        }
+        for k in (0..ARM).rev() {
+            let piv = hf.arm[k][0];
+            if piv.is_nan() || piv <= 0.0 {
+                return Err(PlantError::NotPositiveDefinite {
+                    joint: k,
+                    pivot: piv,
+                });
+            }
+            let d = piv.sqrt();
+            let mut r = hf.arm[k];
+            r[0] = d;
+            for x in &mut r[1..=k] {
+                *x /= d;
+            }
+            hf.arm[k] = r;
+            for t in 1..=k {
+                let row = &mut hf.arm[k - t];
+                for u in 0..=k - t {
+                    row[u] -= r[t] * r[t + u];
+                }
+            }
+        }
+        // L^T y = b, from the leaves up
+        let mut bf = [F4::default(); LEVELS];
+        for (j, x) in bf.iter_mut().enumerate() {
+            *x = F4::from_fn(|f| b[idx(f, j)]);
+        }
+        let mut ba = [0.0; ARM];
+        ba.copy_from_slice(&b[..ARM]);
+        let mut acc = [F4::default(); ARM];
+        forward::<3>(hf, &mut bf, &mut acc);
+        forward::<2>(hf, &mut bf, &mut acc);
+        forward::<1>(hf, &mut bf, &mut acc);
+        forward::<0>(hf, &mut bf, &mut acc);
+        for a in 0..ARM {
+            ba[a] -= acc[a].sum();
+        }
+        for i in (0..ARM).rev() {
+            let r = &hf.arm[i];
+            ba[i] /= r[0];
+            for t in 1..=i {
+                ba[i - t] -= r[t] * ba[i];
+            }
+        }
+        // L x = y, from the root down
+        for i in 0..ARM {
+            let r = &hf.arm[i];
+            let mut x = ba[i];
+            for t in 1..=i {
+                x -= r[t] * ba[i - t];
+            }
+            ba[i] = x / r[0];
+        }
+        back::<0>(hf, &mut bf, &ba);
+        back::<1>(hf, &mut bf, &ba);
+        back::<2>(hf, &mut bf, &ba);
+        back::<3>(hf, &mut bf, &ba);
+        b[..ARM].copy_from_slice(&ba);
+        for (j, x) in bf.iter().enumerate() {
+            for f in 0..LANES {
+                b[idx(f, j)] = x.0[f];
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Eliminates finger level `J` (all four fingers): `L_kk = sqrt(M_kk)`, the row divided by
+/// it, then its outer product subtracted from the rows of its ancestors (the finger's
+/// levels below in place, the arm's into `delta`).
+#[inline(always)]
+fn eliminate<const J: usize>(
+    hf: &mut HandFactor,
+    delta: &mut [[F4; ARM]; ARM],
+) -> Result<(), PlantError> {
+    let len = J + 1 + ARM;
+    let (below, rest) = hf.fingers.split_at_mut(J);
+    let r = &mut rest[0];
+    let piv = r[0];
+    for f in 0..LANES {
+        if piv.0[f].is_nan() || piv.0[f] <= 0.0 {
+            return Err(PlantError::NotPositiveDefinite {
+                joint: idx(f, J),
+                pivot: piv.0[f],
+            });
+        }
+    }
+    let d = F4::from_fn(|f| piv.0[f].sqrt());
+    let inv = F4::splat(1.0) / d;
+    r[0] = d;
+    for t in 1..len {
+        r[t] = r[t] * inv;
+    }
+    let r = &*r;
+    for t in 1..=J {
+        let row = &mut below[J - t];
+        for u in 0..len - t {
+            row[u] = row[u] - r[t] * r[t + u];
+        }
+    }
+    for t in J + 1..len {
+        let row = &mut delta[ARM - 1 - (t - J - 1)];
+        for u in 0..len - t {
+            row[u] = row[u] + r[t] * r[t + u];
+        }
+    }
+    Ok(())
+}
+
+/// `L^T y = b` at finger level `J`: `y_k = b_k / L_kk`, then `b_j -= L_kj y_k` for its
+/// ancestors (the arm's summed into `acc`).
+#[inline(always)]
+fn forward<const J: usize>(hf: &HandFactor, bf: &mut [F4; LEVELS], acc: &mut [F4; ARM]) {
+    let r = &hf.fingers[J];
+    let bj = bf[J] / r[0];
+    bf[J] = bj;
+    for t in 1..=J {
+        bf[J - t] = bf[J - t] - r[t] * bj;
+    }
+    for u in 0..ARM {
+        acc[ARM - 1 - u] = acc[ARM - 1 - u] + r[J + 1 + u] * bj;
+    }
+}
+
+/// `L x = y` at finger level `J`, its ancestors (the arm's `ba`) already solved.
+#[inline(always)]
+fn back<const J: usize>(hf: &HandFactor, bf: &mut [F4; LEVELS], ba: &[f64; ARM]) {
+    let r = &hf.fingers[J];
+    let mut x = bf[J];
+    for t in 1..=J {
+        x = x - r[t] * bf[J - t];
+    }
+    for u in 0..ARM {
+        x = x - r[J + 1 + u] * F4::splat(ba[ARM - 1 - u]);
+    }
+    bf[J] = x / r[0];
+}
+
 /// The CPU runs the 256-bit lane code.
 fn wide_lanes_available() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -732,6 +940,10 @@ impl Dynamics for HandTree {
     ) {
         self.poses(q);
         self.bias_dispatch(qd, gravity, h);
+    }
+
+    fn factor_solve(&mut self, m: &mut TreeFactor, b: &mut [f64]) -> Result<(), PlantError> {
+        self.factor_solve_dispatch(m, b)
     }
 
     fn potential_energy(&mut self, q: &DVector<f64>, gravity: &Vector3<f64>) -> f64 {
@@ -818,6 +1030,60 @@ mod tests {
         for k in 0..n {
             assert_eq!(packed.row_mut(k), from_dense.row_mut(k), "row {k}");
         }
+    }
+
+    #[test]
+    fn factor_solve_agrees_with_the_tree_factor_in_both_lane_widths() {
+        let (_, hands) = trees();
+        let mut rng = SplitMix64::new(9);
+        for mut hand in hands {
+            let n = hand.dof();
+            for round in 0..50 {
+                let q = DVector::from_fn(n, |_, _| 4.0 * rng.next_f64() - 2.0);
+                let mut packed = TreeFactor::new(&hand.parents());
+                hand.mass_matrix_packed(&q, &mut packed);
+                // the implicit friction terms make the diagonal heavier, sometimes a lot
+                for k in 0..n {
+                    packed.row_mut(k)[0] += if round % 2 == 0 { 0.0 } else { rng.next_f64() };
+                }
+                let b: Vec<f64> = (0..n).map(|_| 2.0 * rng.next_f64() - 1.0).collect();
+                let mut reference = packed.clone();
+                let mut x1 = b.clone();
+                reference.factor_in_place().expect("spd");
+                reference.solve(&mut x1);
+                let mut x2 = b.clone();
+                hand.factor_solve(&mut packed, &mut x2).expect("spd");
+                let scale = x1.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                for i in 0..n {
+                    assert!(
+                        (x1[i] - x2[i]).abs() < 1e-9 * scale,
+                        "x[{i}] {} vs {} (wide {})",
+                        x1[i],
+                        x2[i],
+                        hand.wide
+                    );
+                }
+            }
+            // a finger pivot that is not positive names its joint
+            let q = DVector::zeros(n);
+            let mut packed = TreeFactor::new(&hand.parents());
+            hand.mass_matrix_packed(&q, &mut packed);
+            packed.row_mut(idx(2, 1))[0] = -1.0;
+            let err = hand
+                .factor_solve(&mut packed, &mut vec![0.0; n])
+                .expect_err("not positive definite");
+            assert!(
+                matches!(err, PlantError::NotPositiveDefinite { joint, .. } if joint == idx(2, 1)),
+                "{err}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_wide_lanes_run_where_the_cpu_has_them() {
+        let (_, hands) = trees();
+        assert!(!hands[0].is_wide());
+        assert_eq!(hands[1].is_wide(), wide_lanes_available());
     }
 
     #[test]

@@ -525,7 +525,7 @@ impl Plant {
             self.tau.as_slice(),
             dt,
         );
-        self.joints.integrate(dt)?;
+        self.joints.integrate(&mut self.dynamics, dt)?;
         self.object.integrate(&self.gravity, dt);
         self.steps += 1;
         Ok(())

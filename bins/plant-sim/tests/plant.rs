@@ -334,9 +334,9 @@ fn the_model_tree_and_the_fast_tree_integrate_alike() {
     let tau = [0.0; 22];
     for _ in 0..500 {
         a.assemble(&mut reference, &g, &tau, 1e-4);
-        a.integrate(1e-4).expect("spd");
+        a.integrate(&mut reference, 1e-4).expect("spd");
         b.assemble(&mut fast, &g, &tau, 1e-4);
-        b.integrate(1e-4).expect("spd");
+        b.integrate(&mut fast, 1e-4).expect("spd");
     }
     assert!((&a.q - &b.q).amax() < 1e-9, "{}", (&a.q - &b.q).amax());
     assert!(
