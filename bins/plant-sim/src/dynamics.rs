@@ -58,13 +58,15 @@ pub trait Dynamics {
     );
     /// gravitational potential energy, J (for energy checks)
     fn potential_energy(&mut self, q: &DVector<f64>, gravity: &Vector3<f64>) -> f64;
-    /// Solves `m x = b` in place (`b` becomes `x`) for the packed symmetric positive
-    /// definite `m` (the mass matrix with the implicit terms); `m` may be left factored or
-    /// as it was. By default [`TreeFactor::factor_in_place`] then [`TreeFactor::solve`].
-    fn factor_solve(&mut self, m: &mut TreeFactor, b: &mut [f64]) -> Result<(), PlantError> {
-        m.factor_in_place()?;
+    /// Factorizes the packed symmetric positive definite `m` (the mass matrix with the
+    /// implicit terms) for [`Dynamics::solve`]. By default [`TreeFactor::factor_in_place`].
+    fn factor(&mut self, m: &mut TreeFactor) -> Result<(), PlantError> {
+        m.factor_in_place()
+    }
+    /// Solves `m x = b` in place (`b` becomes `x`) with the last [`Dynamics::factor`]. By
+    /// default [`TreeFactor::solve`].
+    fn solve(&self, m: &TreeFactor, b: &mut [f64]) {
         m.solve(b);
-        Ok(())
     }
 }
 
@@ -347,37 +349,38 @@ impl JointSpace {
         }
     }
 
-    /// First half of a step: `M` into the matrix, `tau - h` plus the implicit passive terms
-    /// into the right-hand side; `tau` holds every applied joint torque, N m.
-    pub fn assemble<D: Dynamics + ?Sized>(
+    /// First half of a step, from the state alone: `M` plus the implicit passive terms
+    /// factorized, and the right-hand side `passive - h` (the applied torques come in
+    /// [`JointSpace::integrate`]). It can run while the inputs of the step are not known yet.
+    pub fn prepare<D: Dynamics + ?Sized>(
         &mut self,
         dyn_: &mut D,
         gravity: &Vector3<f64>,
-        tau: &[f64],
         dt: f64,
-    ) {
+    ) -> Result<(), PlantError> {
         dyn_.mass_matrix_packed(&self.q, &mut self.factor);
         dyn_.bias(&self.q, &self.qd, gravity, &mut self.rhs);
         for i in 0..self.q.len() {
             let (tp, d) = self.joints[i].passive(self.q[i], self.qd[i]);
             self.passive[i] = tp;
-            self.rhs[i] = tau[i] + tp - self.rhs[i];
+            self.rhs[i] = tp - self.rhs[i];
             self.factor.row_mut(i)[0] += dt * d;
         }
+        dyn_.factor(&mut self.factor)
     }
 
-    /// Second half of a step: solve for the velocity increment, then semi-implicit Euler.
-    pub fn integrate<D: Dynamics + ?Sized>(
-        &mut self,
-        dyn_: &mut D,
-        dt: f64,
-    ) -> Result<(), PlantError> {
-        dyn_.factor_solve(&mut self.factor, self.rhs.as_mut_slice())?;
+    /// Second half of a step: with `tau` (every applied joint torque, N m) solve
+    /// `(M + dt D) dqd = dt (tau + passive - h)` for the velocity increment, then
+    /// semi-implicit Euler. Call after [`JointSpace::prepare`] at the same state.
+    pub fn integrate<D: Dynamics + ?Sized>(&mut self, dyn_: &D, tau: &[f64], dt: f64) {
+        for i in 0..self.q.len() {
+            self.rhs[i] += tau[i];
+        }
+        dyn_.solve(&self.factor, self.rhs.as_mut_slice());
         for i in 0..self.q.len() {
             self.qd[i] += dt * self.rhs[i];
             self.q[i] += dt * self.qd[i];
         }
-        Ok(())
     }
 
     /// Kinetic energy `1/2 qd^T M qd` (allocates a mass matrix: for tests and diagnostics).
@@ -457,8 +460,8 @@ pub(crate) mod tests {
         ) - p.potential_energy(&DVector::zeros(2), &g);
         let mut worst: f64 = 0.0;
         for k in 0..100_000 {
-            js.assemble(&mut p, &g, &[0.0, 0.0], dt);
-            js.integrate(&mut p, dt).expect("spd");
+            js.prepare(&mut p, &g, dt).expect("spd");
+            js.integrate(&p, &[0.0, 0.0], dt);
             if k % 100 == 0 {
                 let e = js.kinetic_energy(&mut p) + p.potential_energy(&js.q, &g);
                 worst = worst.max((e - e0).abs());
@@ -487,8 +490,8 @@ pub(crate) mod tests {
         let dt = 1e-4;
         let mut min_q = f64::INFINITY;
         for _ in 0..100_000 {
-            js.assemble(&mut p, &g, &[0.0, 0.0], dt);
-            js.integrate(&mut p, dt).expect("spd");
+            js.prepare(&mut p, &g, dt).expect("spd");
+            js.integrate(&p, &[0.0, 0.0], dt);
             min_q = min_q.min(js.q[0]);
         }
         // it swung, was damped, and the stop kept it near its limit

@@ -707,24 +707,40 @@ impl HandTree {
 }
 
 impl HandTree {
-    /// Solves `m x = b` with the packed `m` of a [`TreeFactor`] (left as it is).
-    fn factor_solve_dispatch(&mut self, m: &TreeFactor, b: &mut [f64]) -> Result<(), PlantError> {
+    /// Factorizes the packed `m` of a [`TreeFactor`] (left as it is) into `self.factor`.
+    fn factor_dispatch(&mut self, m: &TreeFactor) -> Result<(), PlantError> {
         #[cfg(target_arch = "x86_64")]
         if self.wide {
             // SAFETY: `wide` is only set when the CPU has AVX2 and FMA
-            return unsafe { self.factor_solve_wide(m, b) };
+            return unsafe { self.factor_wide(m) };
         }
-        self.factor_solve_lanes(m, b)
+        self.factor_lanes(m)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    fn factor_solve_wide(&mut self, m: &TreeFactor, b: &mut [f64]) -> Result<(), PlantError> {
-        self.factor_solve_lanes(m, b)
+    fn factor_wide(&mut self, m: &TreeFactor) -> Result<(), PlantError> {
+        self.factor_lanes(m)
+    }
+
+    /// Solves `M x = b` in place with the last factorization.
+    fn solve_dispatch(&self, b: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if self.wide {
+            // SAFETY: `wide` is only set when the CPU has AVX2 and FMA
+            return unsafe { self.solve_wide(b) };
+        }
+        self.solve_lanes(b)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn solve_wide(&self, b: &mut [f64]) {
+        self.solve_lanes(b)
     }
 
     #[inline(always)]
-    fn factor_solve_lanes(&mut self, m: &TreeFactor, b: &mut [f64]) -> Result<(), PlantError> {
+    fn factor_lanes(&mut self, m: &TreeFactor) -> Result<(), PlantError> {
         let hf = &mut self.factor;
         for j in 0..LEVELS {
             for f in 0..LANES {
@@ -770,6 +786,12 @@ impl HandTree {
                 }
             }
         }
+        Ok(())
+    }
+
+    #[inline(always)]
+    fn solve_lanes(&self, b: &mut [f64]) {
+        let hf = &self.factor;
         // L^T y = b, from the leaves up
         let mut bf = [F4::default(); LEVELS];
         for (j, x) in bf.iter_mut().enumerate() {
@@ -811,7 +833,6 @@ impl HandTree {
                 b[idx(f, j)] = x.0[f];
             }
         }
-        Ok(())
     }
 }
 
@@ -942,8 +963,12 @@ impl Dynamics for HandTree {
         self.bias_dispatch(qd, gravity, h);
     }
 
-    fn factor_solve(&mut self, m: &mut TreeFactor, b: &mut [f64]) -> Result<(), PlantError> {
-        self.factor_solve_dispatch(m, b)
+    fn factor(&mut self, m: &mut TreeFactor) -> Result<(), PlantError> {
+        self.factor_dispatch(m)
+    }
+
+    fn solve(&self, _m: &TreeFactor, b: &mut [f64]) {
+        self.solve_dispatch(b);
     }
 
     fn potential_energy(&mut self, q: &DVector<f64>, gravity: &Vector3<f64>) -> f64 {
@@ -1033,7 +1058,7 @@ mod tests {
     }
 
     #[test]
-    fn factor_solve_agrees_with_the_tree_factor_in_both_lane_widths() {
+    fn factor_and_solve_agree_with_the_tree_factor_in_both_lane_widths() {
         let (_, hands) = trees();
         let mut rng = SplitMix64::new(9);
         for mut hand in hands {
@@ -1052,7 +1077,8 @@ mod tests {
                 reference.factor_in_place().expect("spd");
                 reference.solve(&mut x1);
                 let mut x2 = b.clone();
-                hand.factor_solve(&mut packed, &mut x2).expect("spd");
+                hand.factor(&mut packed).expect("spd");
+                hand.solve(&packed, &mut x2);
                 let scale = x1.iter().fold(0.0f64, |m, v| m.max(v.abs()));
                 for i in 0..n {
                     assert!(
@@ -1069,9 +1095,7 @@ mod tests {
             let mut packed = TreeFactor::new(&hand.parents());
             hand.mass_matrix_packed(&q, &mut packed);
             packed.row_mut(idx(2, 1))[0] = -1.0;
-            let err = hand
-                .factor_solve(&mut packed, &mut vec![0.0; n])
-                .expect_err("not positive definite");
+            let err = hand.factor(&mut packed).expect_err("not positive definite");
             assert!(
                 matches!(err, PlantError::NotPositiveDefinite { joint, .. } if joint == idx(2, 1)),
                 "{err}"

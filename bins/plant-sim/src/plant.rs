@@ -13,6 +13,11 @@
 //! 6. motors (implicit in their speed terms, see `finger`), with the tendon load `B^T f`;
 //! 7. the tree (2.14) and the box (2.9) integrated (see `dynamics` and `object`).
 //!
+//! What depends on the state alone (the gravity torques of 1., the body poses, `M` with the
+//! implicit terms factorized, the bias of (2.14)) is [`Plant::prepare_step`]: a lockstep
+//! master runs it for the first step of a tick while the controllers compute that tick's
+//! commands.
+//!
 //! Frames: world <0> is the scene's frame (z up); the tree's base is the arm base, placed
 //! in world by `arm.base_position`/`base_rpy`, so gravity is rotated into it.
 
@@ -179,6 +184,8 @@ pub struct Plant {
     sensors: [FingerSensors; 4],
     /// fingertip contact-point positions, world, of the last step
     tip_positions: [Vector3<f64>; 4],
+    /// the state-only half of the next step is done (see [`Plant::prepare_step`])
+    prepared: bool,
 }
 
 impl std::fmt::Debug for Plant {
@@ -338,6 +345,7 @@ impl Plant {
             sensor_cfg: scene.sensors.clone(),
             sensors: Default::default(),
             tip_positions: [Vector3::zeros(); 4],
+            prepared: false,
         };
         let mismatch = plant.kinematics_mismatch();
         if mismatch > 1e-9 {
@@ -452,19 +460,35 @@ impl Plant {
         (p, j)
     }
 
+    /// The half of the next step that depends on the state alone (the servo's gravity
+    /// feed-forward when it is due, the body poses, `M` plus the implicit terms factorized,
+    /// the bias): [`Plant::step`] does it itself when it was not done. A lockstep master
+    /// calls it while the controllers compute the inputs of the step; the result is the
+    /// same, bit for bit.
+    pub fn prepare_step(&mut self) -> Result<(), PlantError> {
+        if self.prepared {
+            return Ok(());
+        }
+        if self.steps.is_multiple_of(self.servo_every) && self.servo.config.gravity_feedforward {
+            self.dynamics.bias(
+                &self.joints.q,
+                &self.zeros,
+                &self.gravity_base,
+                &mut self.gravity_torque,
+            );
+        }
+        self.joints
+            .prepare(&mut self.dynamics, &self.gravity_base, self.dt)?;
+        self.prepared = true;
+        Ok(())
+    }
+
     /// Advances one integration step under `inputs`.
     pub fn step(&mut self, inputs: &PlantInputs) -> Result<(), PlantError> {
         let dt = self.dt;
+        self.prepare_step()?;
         // 1. arm servo at its rate
         if self.steps.is_multiple_of(self.servo_every) {
-            if self.servo.config.gravity_feedforward {
-                self.dynamics.bias(
-                    &self.joints.q,
-                    &self.zeros,
-                    &self.gravity_base,
-                    &mut self.gravity_torque,
-                );
-            }
             let mut g = [0.0; 6];
             g.copy_from_slice(&self.gravity_torque.as_slice()[..6]);
             let mut qd = [0.0; 6];
@@ -482,7 +506,7 @@ impl Plant {
                 self.tau[6 + 4 * i + j] += t[j];
             }
         }
-        // 3.-4. fingertips, from the tree's poses at this q (cached for the dynamics below)
+        // 3.-4. fingertips, from the tree's poses at this q (those of `prepare_step`)
         self.dynamics.update(&self.joints.q);
         let rb: Matrix3<f64> = *self.base.rotation.to_rotation_matrix().matrix();
         for i in 0..4 {
@@ -519,13 +543,9 @@ impl Plant {
             self.drives[i].step_motors(&inputs.motor_cmd[i], &q, dt);
         }
         // 7. tree and box
-        self.joints.assemble(
-            &mut self.dynamics,
-            &self.gravity_base,
-            self.tau.as_slice(),
-            dt,
-        );
-        self.joints.integrate(&mut self.dynamics, dt)?;
+        self.joints
+            .integrate(&self.dynamics, self.tau.as_slice(), dt);
+        self.prepared = false;
         self.object.integrate(&self.gravity, dt);
         self.steps += 1;
         Ok(())
@@ -647,6 +667,8 @@ impl Plant {
 
     /// Mutable joint-space state, to set up test states.
     pub fn joints_mut(&mut self) -> &mut JointSpace {
+        // the state may change: what `prepare_step` computed from it is stale
+        self.prepared = false;
         &mut self.joints
     }
 
@@ -660,16 +682,22 @@ impl Plant {
             object_orientation: [q.i, q.j, q.k, q.w],
             object_velocity: o.v.into(),
             object_angular_velocity: o.omega().into(),
-            contacts: std::array::from_fn(|i| {
-                let c = &self.tips[i];
-                ContactTruth {
-                    active: c.engaged,
-                    force: (-c.force).into(),
-                    margin: c.margin,
-                    slips: c.slips,
-                }
-            }),
+            contacts: self.contacts(),
         }
+    }
+
+    /// Ground truth of the fingertip contacts (the `contacts` of [`Plant::truth`], without
+    /// the object's state: cheap enough for every step).
+    pub fn contacts(&self) -> [ContactTruth; 4] {
+        std::array::from_fn(|i| {
+            let c = &self.tips[i];
+            ContactTruth {
+                active: c.engaged,
+                force: (-c.force).into(),
+                margin: c.margin,
+                slips: c.slips,
+            }
+        })
     }
 
     /// Mechanical energy, J: tree kinetic and potential energy, motor kinetic energy, tendon

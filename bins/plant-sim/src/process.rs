@@ -392,7 +392,7 @@ impl RunRecord {
                 .max_qdot_ratio
                 .max(qd[j].abs() / self.velocity_limit[j]);
         }
-        for c in plant.truth().contacts.iter().filter(|c| c.active) {
+        for c in plant.contacts().iter().filter(|c| c.active) {
             self.min_margin = Some(self.min_margin.map_or(c.margin, |m| m.min(c.margin)));
         }
     }
@@ -599,6 +599,12 @@ impl Shell {
         Ok(())
     }
 
+    /// The state-only half of the next step ([`Plant::prepare_step`]), which needs no
+    /// commands: in lockstep it overlaps the controllers' cycle.
+    pub fn prepare(&mut self) -> Result<(), PlantError> {
+        self.plant.prepare_step()
+    }
+
     /// Integrates one tick (`steps_per_tick` steps) under the current inputs, recording the
     /// run's extremes after every step, then samples the sensors.
     pub fn advance(&mut self) -> Result<(), PlantError> {
@@ -709,7 +715,12 @@ fn run_lockstep(
         let started = monotonic_ns();
         shell.publish(tick.t_ns)?;
         let published = monotonic_ns();
-        master.step()?;
+        // the state-only half of the tick's first step runs while the controllers compute
+        let (_, prepared) = master.step_with(|| {
+            let t0 = monotonic_ns();
+            shell.prepare().map(|()| monotonic_ns() - t0)
+        })?;
+        let prepared = prepared?;
         let acked = monotonic_ns();
         // byes that came with or after the acks of tick k
         master.poll()?;
@@ -725,7 +736,7 @@ fn run_lockstep(
         shell.advance()?;
         stats
             .compute
-            .record(published - started + (monotonic_ns() - acked));
+            .record(published - started + prepared + (monotonic_ns() - acked));
         stats.cycles += 1;
         p.supervise(&tick, &mut stats, tick_ns)?;
     };

@@ -333,10 +333,10 @@ fn the_model_tree_and_the_fast_tree_integrate_alike() {
     // fingers do not amplify round-off
     let tau = [0.0; 22];
     for _ in 0..500 {
-        a.assemble(&mut reference, &g, &tau, 1e-4);
-        a.integrate(&mut reference, 1e-4).expect("spd");
-        b.assemble(&mut fast, &g, &tau, 1e-4);
-        b.integrate(&mut fast, 1e-4).expect("spd");
+        a.prepare(&mut reference, &g, 1e-4).expect("spd");
+        a.integrate(&reference, &tau, 1e-4);
+        b.prepare(&mut fast, &g, 1e-4).expect("spd");
+        b.integrate(&fast, &tau, 1e-4);
     }
     assert!((&a.q - &b.q).amax() < 1e-9, "{}", (&a.q - &b.q).amax());
     assert!(
@@ -483,4 +483,31 @@ fn a_fingertip_dragged_over_a_box_on_the_table_slips() {
         "the drag keeps it slipping: {c:?}"
     );
     assert!((p.object().x - x0).norm() < 1e-3, "the table held the box");
+}
+
+#[test]
+fn a_prepared_step_is_the_same_step_bit_for_bit() {
+    let mut inputs = PlantInputs::default();
+    inputs.arm_qd_ref = [0.05, -0.05, 0.05, 0.1, -0.1, 0.1];
+    inputs.motor_cmd = [[0.1, -0.1, 0.05, -0.05, 0.02]; 4];
+    let mut plain = Plant::new(model(), &scene()).expect("plant");
+    let mut prepared = Plant::new(model(), &scene()).expect("plant");
+    for k in 0..2000 {
+        prepared.prepare_step().expect("prepare");
+        if k % 3 == 0 {
+            // a second call does nothing
+            prepared.prepare_step().expect("prepare");
+        }
+        if k == 1000 {
+            // a state changed after the preparation makes it stale
+            for p in [&mut plain, &mut prepared] {
+                p.joints_mut().qd[8] += 0.5;
+            }
+        }
+        plain.step(&inputs).expect("step");
+        prepared.step(&inputs).expect("step");
+    }
+    assert_eq!(plain.joints().q, prepared.joints().q);
+    assert_eq!(plain.joints().qd, prepared.joints().qd);
+    assert_eq!(plain.truth(), prepared.truth());
 }

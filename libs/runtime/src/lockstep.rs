@@ -208,6 +208,15 @@ impl LockstepMaster {
     /// Runs tick k: publishes `sim/clock` k, wakes the participants due at k and waits for
     /// their acks. Returns the tick that ran; the next call runs k + 1.
     pub fn step(&mut self) -> Result<Tick, RuntimeError> {
+        self.step_with(|| ()).map(|(tick, ())| tick)
+    }
+
+    /// [`Self::step`], running `work` between the rings and the wait for the acks: the
+    /// master's own computation that does not need the participants' outputs of tick k
+    /// (the plant's state-only half of its next step) overlaps theirs. `work`'s result is
+    /// returned with the tick, also when it is an error (the acks are awaited first, so the
+    /// participants are not left in the middle of a tick).
+    pub fn step_with<R>(&mut self, work: impl FnOnce() -> R) -> Result<(Tick, R), RuntimeError> {
         let tick = self.tick();
         let clock = SimClock {
             tick: tick.k,
@@ -225,6 +234,7 @@ impl LockstepMaster {
             self.board.ring(m.slot, k);
         }
         let start = Instant::now();
+        let out = work();
         loop {
             if self.board.wait_acks(SLICE, self.spin) || self.missing(k) == 0 {
                 break;
@@ -249,7 +259,7 @@ impl LockstepMaster {
             }
         }
         self.k += 1;
-        Ok(tick)
+        Ok((tick, out))
     }
 
     /// How many participants due at `k` have not acked it.
