@@ -460,6 +460,18 @@ impl HandTree {
         }
     }
 
+    /// Spatial velocity of body `i` (angular, linear of the body point at the base origin),
+    /// base frame, from the last bias evaluation ([`Dynamics::bias`]'s `qd`): the velocity of
+    /// a point `p` of the body is `v + w x p`.
+    pub fn velocity(&self, i: usize) -> (Vector3<f64>, Vector3<f64>) {
+        if i < ARM {
+            (self.arm_s[i].vw, self.arm_s[i].vv)
+        } else {
+            let (f, j) = ((i - ARM) / LEVELS, (i - ARM) % LEVELS);
+            (self.ls[j].vw.lane(f), self.ls[j].vv.lane(f))
+        }
+    }
+
     /// Poses, Plücker axes and base-frame link inertias at `q` (cached: a second call with
     /// the same `q` does nothing).
     pub fn update(&mut self, q: &DVector<f64>) {

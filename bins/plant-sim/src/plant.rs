@@ -417,10 +417,14 @@ impl Plant {
     }
 
     /// Largest difference, at the current state, between the fingertip positions and
-    /// Jacobians computed from the tree's body poses (used every step) and from the model's
-    /// kinematic chains (arm, tool, finger): the two descriptions must be the same robot.
+    /// Jacobians computed from the tree's body poses and from the model's kinematic chains
+    /// (arm, tool, finger): the two descriptions must be the same robot. Also the fingertip
+    /// velocities the step uses (from the RNEA's body velocities) against `J qd`.
     pub fn kinematics_mismatch(&mut self) -> f64 {
-        self.dynamics.update(&self.joints.q);
+        self.prepared = false;
+        if self.prepare_step().is_err() {
+            return f64::INFINITY;
+        }
         let (palm, ja, flange) = self.arm_kinematics();
         let rb: Matrix3<f64> = *self.base.rotation.to_rotation_matrix().matrix();
         let mut worst: f64 = 0.0;
@@ -437,6 +441,16 @@ impl Plant {
                 jt.fixed_view_mut::<3, 1>(3, c).copy_from(&ang);
             }
             worst = worst.max((jt - jw).amax());
+            // the fingertip velocities the step uses: the RNEA's, J qd here
+            let mut qd = SVector::<f64, 10>::zeros();
+            qd.fixed_rows_mut::<6>(0)
+                .copy_from_slice(&self.joints.qd.as_slice()[..6]);
+            qd.fixed_rows_mut::<4>(6)
+                .copy_from_slice(&self.joints.qd.as_slice()[6 + 4 * i..10 + 4 * i]);
+            let tw = jb * qd;
+            let (_, v, w) = self.tip_motion(i);
+            worst = worst.max((v - tw.fixed_rows::<3>(0)).amax());
+            worst = worst.max((w - tw.fixed_rows::<3>(3)).amax());
         }
         worst
     }
@@ -483,6 +497,18 @@ impl Plant {
         Ok(())
     }
 
+    /// Fingertip `i` in the base frame (valid after [`Plant::prepare_step`] at this state):
+    /// its position `P_f` (2.109), linear velocity `v_Pf` (2.114) and angular velocity
+    /// `w_pf` (2.116), from the distal body's pose and the spatial velocity the RNEA of
+    /// the bias computed (`v = v_O + w x p`: `J qd` without forming `J`).
+    fn tip_motion(&self, i: usize) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+        let distal = 6 + 4 * i + 3;
+        let (r, o) = self.dynamics.frame(distal);
+        let p = o + r * self.kin.fingers[i].tip().translation.vector;
+        let (w, v0) = self.dynamics.velocity(distal);
+        (p, v0 + w.cross(&p), w)
+    }
+
     /// Advances one integration step under `inputs`.
     pub fn step(&mut self, inputs: &PlantInputs) -> Result<(), PlantError> {
         let dt = self.dt;
@@ -506,32 +532,28 @@ impl Plant {
                 self.tau[6 + 4 * i + j] += t[j];
             }
         }
-        // 3.-4. fingertips, from the tree's poses at this q (those of `prepare_step`)
-        self.dynamics.update(&self.joints.q);
+        // 3.-4. fingertips, from the tree's poses and body velocities at this state (those
+        // of `prepare_step`)
         let rb: Matrix3<f64> = *self.base.rotation.to_rotation_matrix().matrix();
         for i in 0..4 {
-            let (pb, j) = self.tip_from_tree(i);
+            let (pb, vb, wb) = self.tip_motion(i);
             let p = self.base * nalgebra::Point3::from(pb);
             self.tip_positions[i] = p.coords;
-            let mut qd = SVector::<f64, 10>::zeros();
-            qd.fixed_rows_mut::<6>(0)
-                .copy_from_slice(&self.joints.qd.as_slice()[..6]);
-            qd.fixed_rows_mut::<4>(6)
-                .copy_from_slice(&self.joints.qd.as_slice()[6 + 4 * i..10 + 4 * i]);
-            let tw = j * qd;
             let tip = TipState {
                 p: p.coords,
-                v: rb * tw.fixed_rows::<3>(0),
-                w: rb * tw.fixed_rows::<3>(3),
+                v: rb * vb,
+                w: rb * wb,
             };
             let f = self.tips[i].update(&self.tip_params, inputs.open[i], &mut self.object, &tip);
             if self.tips[i].engaged {
-                let m = j.fixed_view::<3, 10>(0, 0).transpose() * (rb.transpose() * f); // (2.117)
-                for c in 0..6 {
-                    self.tau[c] += m[c];
-                }
-                for c in 0..4 {
-                    self.tau[6 + 4 * i + c] += m[6 + c];
+                // (2.117) m_c = J_L^T F: column j of J_L is s_j x (p - o_j), so
+                // m_j = s_j . ((p - o_j) x F) = s_j . (p x F) + (o_j x s_j) . F
+                let fb = rb.transpose() * f;
+                let n = pb.cross(&fb);
+                let joints = (0..6).chain(6 + 4 * i..10 + 4 * i);
+                for c in joints {
+                    let (s, o) = self.dynamics.axis(c);
+                    self.tau[c] += s.dot(&n) + o.cross(&s).dot(&fb);
                 }
             }
         }

@@ -356,6 +356,7 @@ fn tree_and_chain_fingertip_kinematics_agree() {
     for _ in 0..50 {
         for j in 0..22 {
             p.joints_mut().q[j] = 3.0 * rng.next_f64() - 1.5;
+            p.joints_mut().qd[j] = 4.0 * rng.next_f64() - 2.0;
         }
         let m = p.kinematics_mismatch();
         assert!(m < 1e-9, "mismatch {m}");
