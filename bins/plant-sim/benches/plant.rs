@@ -70,6 +70,30 @@ fn parts(c: &mut Criterion) {
             f.solve(&mut x);
         })
     });
+    // the same three with the fingers in lanes (what the plant runs), 256 and 128 bits
+    let hand = handarm_plant::hand_tree::HandTree::new(&model.dynamics).expect("hand-arm tree");
+    for wide in [true, false] {
+        let mut hand = hand.clone();
+        hand.set_wide(wide);
+        let bits = if hand.is_wide() { 256 } else { 128 };
+        c.bench_function(&format!("hand_tree_{bits}_poses_and_mass_matrix_packed"), |b| {
+            b.iter(|| {
+                flip = -flip;
+                qq[0] += flip;
+                hand.mass_matrix_packed(&qq, &mut packed)
+            })
+        });
+        c.bench_function(&format!("hand_tree_{bits}_bias_cached_poses"), |b| {
+            b.iter(|| hand.bias(&qq, &qd, &g, &mut h))
+        });
+        hand.mass_matrix_packed(&q, &mut packed);
+        c.bench_function(&format!("hand_tree_{bits}_factor_solve_22"), |b| {
+            b.iter(|| {
+                hand.factor(&mut packed).expect("spd");
+                hand.solve(&packed, &mut x);
+            })
+        });
+    }
 }
 
 criterion_group!(benches, step, parts);

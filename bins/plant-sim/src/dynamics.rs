@@ -3,9 +3,12 @@
 //! written here as `M(q) qdd + h(q, qd) = tau`.
 //!
 //! Each step the mass matrix `M` (CRBA) and the bias `h = B_r qd + C_r` (RNEA with qdd = 0)
-//! come from a [`Dynamics`] implementation (the model's tree evaluated by
-//! `fast_tree::FastTree` in the plant, `plant::TreeDynamics` for the model's own `Tree`,
-//! small closed-form systems in tests). `M` is factorized by the branch-induced sparse
+//! come from a [`Dynamics`] implementation (`hand_tree::HandTree` in the plant, which also
+//! brings its own factorization; `fast_tree::FastTree` for any revolute tree;
+//! `plant::TreeDynamics` for the model's own `Tree`; small closed-form systems in tests).
+//! A step is split in two: [`JointSpace::prepare`] needs the state alone (so a lockstep
+//! master can run it while the controllers compute), [`JointSpace::integrate`] adds the
+//! applied torques, solves and integrates. `M` is factorized by the branch-induced sparse
 //! `L^T L` factorization of Featherstone ("Efficient factorization of the joint-space inertia
 //! matrix for branched kinematic trees", IJRR 2005): for a tree, `M[i][j] != 0` only if
 //! one joint is an ancestor of the other, so the factor has no fill-in and the 22-DOF

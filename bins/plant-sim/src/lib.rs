@@ -8,7 +8,9 @@
 //! scene and inputs give the same trajectory, bit for bit.
 //!
 //! Modules: [`plant`] (the assembly and the step), [`dynamics`] (robot tree (2.14), sparse
-//! factorization, integrator), [`fast_tree`] (mass matrix and bias of the model's tree),
+//! factorization, integrator), [`hand_tree`] (mass matrix, bias and factorization of the
+//! hand-arm tree, the four fingers in SIMD lanes: what the plant runs), [`fast_tree`] (the
+//! same for any revolute tree, the reference it is tested against),
 //! [`finger`] (motors and tendons, (4.60)-(4.65)), [`servo`] (the PUMA velocity servo),
 //! [`object`] (the box (2.9), table and support), [`contact`] (fingertip contacts,
 //! (2.108)-(2.119)), [`scene`] (scene files), [`noise`] (seeded sensor noise), [`process`]
