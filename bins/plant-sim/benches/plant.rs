@@ -76,13 +76,16 @@ fn parts(c: &mut Criterion) {
         let mut hand = hand.clone();
         hand.set_wide(wide);
         let bits = if hand.is_wide() { 256 } else { 128 };
-        c.bench_function(&format!("hand_tree_{bits}_poses_and_mass_matrix_packed"), |b| {
-            b.iter(|| {
-                flip = -flip;
-                qq[0] += flip;
-                hand.mass_matrix_packed(&qq, &mut packed)
-            })
-        });
+        c.bench_function(
+            &format!("hand_tree_{bits}_poses_and_mass_matrix_packed"),
+            |b| {
+                b.iter(|| {
+                    flip = -flip;
+                    qq[0] += flip;
+                    hand.mass_matrix_packed(&qq, &mut packed)
+                })
+            },
+        );
         c.bench_function(&format!("hand_tree_{bits}_bias_cached_poses"), |b| {
             b.iter(|| hand.bias(&qq, &qd, &g, &mut h))
         });
