@@ -66,8 +66,24 @@ pub trait Dynamics {
     fn factor(&mut self, m: &mut TreeFactor) -> Result<(), PlantError> {
         m.factor_in_place()
     }
-    /// Solves `m x = b` in place (`b` becomes `x`) with the last [`Dynamics::factor`]. By
-    /// default [`TreeFactor::solve`].
+    /// `M(q) + diag(extra)` (the mass matrix with the implicit terms), factorized for
+    /// [`Dynamics::solve`]; `m` is the storage to use, if the implementation has none of
+    /// its own. By default [`Dynamics::mass_matrix_packed`], the diagonal, then
+    /// [`Dynamics::factor`].
+    fn assemble_factor(
+        &mut self,
+        q: &DVector<f64>,
+        extra: &[f64],
+        m: &mut TreeFactor,
+    ) -> Result<(), PlantError> {
+        self.mass_matrix_packed(q, m);
+        for (i, e) in extra.iter().enumerate() {
+            m.row_mut(i)[0] += e;
+        }
+        self.factor(m)
+    }
+    /// Solves `m x = b` in place (`b` becomes `x`) with the last [`Dynamics::factor`] or
+    /// [`Dynamics::assemble_factor`]. By default [`TreeFactor::solve`].
     fn solve(&self, m: &TreeFactor, b: &mut [f64]) {
         m.solve(b);
     }
@@ -324,6 +340,8 @@ pub struct JointSpace {
     pub(crate) rhs: DVector<f64>,
     /// last passive (friction + stop) torques, N m
     pub passive: Vec<f64>,
+    /// their implicit part on the diagonal, `dt d`, N m s/rad
+    implicit: Vec<f64>,
 }
 
 impl JointSpace {
@@ -349,6 +367,7 @@ impl JointSpace {
             factor,
             rhs: DVector::zeros(n),
             passive: vec![0.0; n],
+            implicit: vec![0.0; n],
         }
     }
 
@@ -361,15 +380,17 @@ impl JointSpace {
         gravity: &Vector3<f64>,
         dt: f64,
     ) -> Result<(), PlantError> {
-        dyn_.mass_matrix_packed(&self.q, &mut self.factor);
-        dyn_.bias(&self.q, &self.qd, gravity, &mut self.rhs);
         for i in 0..self.q.len() {
             let (tp, d) = self.joints[i].passive(self.q[i], self.qd[i]);
             self.passive[i] = tp;
-            self.rhs[i] = tp - self.rhs[i];
-            self.factor.row_mut(i)[0] += dt * d;
+            self.implicit[i] = dt * d;
         }
-        dyn_.factor(&mut self.factor)
+        dyn_.assemble_factor(&self.q, &self.implicit, &mut self.factor)?;
+        dyn_.bias(&self.q, &self.qd, gravity, &mut self.rhs);
+        for i in 0..self.q.len() {
+            self.rhs[i] = self.passive[i] - self.rhs[i];
+        }
+        Ok(())
     }
 
     /// Second half of a step: with `tau` (every applied joint torque, N m) solve

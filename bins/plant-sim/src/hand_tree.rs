@@ -567,28 +567,46 @@ impl HandTree {
         self.valid = true;
     }
 
-    /// CRBA: poses, composites (leaves first, the fingers summed into the wrist), then each
-    /// row `k` of `M` in the packed order of [`TreeFactor::row_mut`] (`[M_kk, M_k,parent,
-    /// ...]`) to `put(k, row)`.
+    /// CRBA: poses, then `M` (see [`HandTree::crba_lanes`]), each row `k` in the packed
+    /// order of [`TreeFactor::row_mut`] (`[M_kk, M_k,parent, ...]`) to `put(k, row)`.
     fn crba(&mut self, q: &DVector<f64>, put: &mut dyn FnMut(usize, &[f64])) {
         self.poses(q);
         #[cfg(target_arch = "x86_64")]
         if self.wide {
             // SAFETY: `wide` is only set when the CPU has AVX2 and FMA
-            unsafe { self.crba_wide(put) };
-            return;
+            unsafe { self.crba_wide() };
+        } else {
+            self.crba_lanes();
         }
-        self.crba_lanes(put);
+        #[cfg(not(target_arch = "x86_64"))]
+        self.crba_lanes();
+        let hf = &self.factor;
+        for i in 0..ARM {
+            put(i, &hf.arm[i][..=i]);
+        }
+        let mut row = [0.0; ROW];
+        for j in 0..LEVELS {
+            let len = j + 1 + ARM;
+            for fi in 0..LANES {
+                for (x, v) in row[..len].iter_mut().zip(&hf.fingers[j][..len]) {
+                    *x = v.0[fi];
+                }
+                put(idx(fi, j), &row[..len]);
+            }
+        }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    fn crba_wide(&mut self, put: &mut dyn FnMut(usize, &[f64])) {
-        self.crba_lanes(put);
+    fn crba_wide(&mut self) {
+        self.crba_lanes();
     }
 
+    /// `M` by CRBA at the cached poses into the rows of `self.factor` (not yet factored):
+    /// composites leaves first (the fingers summed into the wrist), then
+    /// `M_ij = S_j . (I^c_i S_i)` for each joint and its ancestors.
     #[inline(always)]
-    fn crba_lanes(&mut self, put: &mut dyn FnMut(usize, &[f64])) {
+    fn crba_lanes(&mut self) {
         // composites: finger levels from the tip down, then the arm from the wrist down
         self.ls[LEVELS - 1].composite = self.ls[LEVELS - 1].body;
         for j in (0..LEVELS - 1).rev() {
@@ -604,24 +622,22 @@ impl HandTree {
             }
             self.arm_s[i].composite = c;
         }
-        let mut row = [0.0; 1 + LEVELS - 1 + ARM];
         // arm rows: ancestors are the arm joints below
         for i in 0..ARM {
             let si = &self.arm_s[i];
             let (nn, f) = si.composite.apply(&si.s, &si.so);
-            for (t, x) in row[..=i].iter_mut().enumerate() {
+            for (t, x) in self.factor.arm[i][..=i].iter_mut().enumerate() {
                 let sj = &self.arm_s[i - t];
                 *x = sj.s.dot(&nn) + sj.so.dot(&f);
             }
-            put(i, &row[..=i]);
         }
         // finger rows: the finger's levels below, then the whole arm
         let mut arm_axes = [(V4::default(), V4::default()); ARM];
         for (a, s) in arm_axes.iter_mut().zip(&self.arm_s) {
             *a = (V4::splat(&s.s), V4::splat(&s.so));
         }
-        let mut vals = [F4::default(); 1 + LEVELS - 1 + ARM];
         for j in 0..LEVELS {
+            let vals = &mut self.factor.fingers[j];
             let lj = &self.ls[j];
             let (nn, f) = lj.composite.apply(&lj.s, &lj.so);
             for t in 0..=j {
@@ -630,13 +646,6 @@ impl HandTree {
             }
             for (t, (s, so)) in arm_axes.iter().rev().enumerate() {
                 vals[j + 1 + t] = s.dot(&nn) + so.dot(&f);
-            }
-            let len = j + 1 + ARM;
-            for fi in 0..LANES {
-                for (x, v) in row[..len].iter_mut().zip(&vals[..len]) {
-                    *x = v.0[fi];
-                }
-                put(idx(fi, j), &row[..len]);
             }
         }
     }
@@ -751,6 +760,40 @@ impl HandTree {
         self.solve_lanes(b)
     }
 
+    /// `M(q) + diag(extra)` by CRBA and factorized, without a packed copy in between.
+    fn assemble_factor_dispatch(
+        &mut self,
+        q: &DVector<f64>,
+        extra: &[f64],
+    ) -> Result<(), PlantError> {
+        self.poses(q);
+        #[cfg(target_arch = "x86_64")]
+        if self.wide {
+            // SAFETY: `wide` is only set when the CPU has AVX2 and FMA
+            return unsafe { self.assemble_factor_wide(extra) };
+        }
+        self.assemble_factor_lanes(extra)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn assemble_factor_wide(&mut self, extra: &[f64]) -> Result<(), PlantError> {
+        self.assemble_factor_lanes(extra)
+    }
+
+    #[inline(always)]
+    fn assemble_factor_lanes(&mut self, extra: &[f64]) -> Result<(), PlantError> {
+        self.crba_lanes();
+        let hf = &mut self.factor;
+        for i in 0..ARM {
+            hf.arm[i][0] += extra[i];
+        }
+        for j in 0..LEVELS {
+            hf.fingers[j][0] = hf.fingers[j][0] + F4::from_fn(|f| extra[idx(f, j)]);
+        }
+        self.factor_in_place_lanes()
+    }
+
     #[inline(always)]
     fn factor_lanes(&mut self, m: &TreeFactor) -> Result<(), PlantError> {
         let hf = &mut self.factor;
@@ -764,6 +807,13 @@ impl HandTree {
         for i in 0..ARM {
             hf.arm[i][..=i].copy_from_slice(m.row(i));
         }
+        self.factor_in_place_lanes()
+    }
+
+    /// Factorizes `self.factor` in place.
+    #[inline(always)]
+    fn factor_in_place_lanes(&mut self) -> Result<(), PlantError> {
+        let hf = &mut self.factor;
         // finger rows, tip level first; their updates of the arm rows summed in `delta`
         // (one function per level: constant trip counts, unrolled, no bounds checks)
         let mut delta = [[F4::default(); ARM]; ARM];
@@ -979,6 +1029,15 @@ impl Dynamics for HandTree {
         self.factor_dispatch(m)
     }
 
+    fn assemble_factor(
+        &mut self,
+        q: &DVector<f64>,
+        extra: &[f64],
+        _m: &mut TreeFactor,
+    ) -> Result<(), PlantError> {
+        self.assemble_factor_dispatch(q, extra)
+    }
+
     fn solve(&self, _m: &TreeFactor, b: &mut [f64]) {
         self.solve_dispatch(b);
     }
@@ -1080,8 +1139,11 @@ mod tests {
                 let mut packed = TreeFactor::new(&hand.parents());
                 hand.mass_matrix_packed(&q, &mut packed);
                 // the implicit friction terms make the diagonal heavier, sometimes a lot
+                let extra: Vec<f64> = (0..n)
+                    .map(|_| if round % 2 == 0 { 0.0 } else { rng.next_f64() })
+                    .collect();
                 for k in 0..n {
-                    packed.row_mut(k)[0] += if round % 2 == 0 { 0.0 } else { rng.next_f64() };
+                    packed.row_mut(k)[0] += extra[k];
                 }
                 let b: Vec<f64> = (0..n).map(|_| 2.0 * rng.next_f64() - 1.0).collect();
                 let mut reference = packed.clone();
@@ -1091,15 +1153,21 @@ mod tests {
                 let mut x2 = b.clone();
                 hand.factor(&mut packed).expect("spd");
                 hand.solve(&packed, &mut x2);
+                // the plant's path: CRBA straight into the factor's storage
+                let mut x3 = b.clone();
+                let mut unused = TreeFactor::new(&hand.parents());
+                hand.assemble_factor(&q, &extra, &mut unused).expect("spd");
+                hand.solve(&unused, &mut x3);
                 let scale = x1.iter().fold(0.0f64, |m, v| m.max(v.abs()));
                 for i in 0..n {
-                    assert!(
-                        (x1[i] - x2[i]).abs() < 1e-9 * scale,
-                        "x[{i}] {} vs {} (wide {})",
-                        x1[i],
-                        x2[i],
-                        hand.wide
-                    );
+                    for x in [x2[i], x3[i]] {
+                        assert!(
+                            (x1[i] - x).abs() < 1e-9 * scale,
+                            "x[{i}] {} vs {x} (wide {})",
+                            x1[i],
+                            hand.wide
+                        );
+                    }
                 }
             }
             // a finger pivot that is not positive names its joint

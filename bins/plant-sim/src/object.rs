@@ -117,9 +117,7 @@ impl RigidBox {
         for (axis, h) in [(0, 0.5), (1, 0.5), (2, 1.0), (1, 0.5), (0, 0.5)] {
             let pi = self.rot.inverse_transform_vector(&self.l);
             let theta = pi[axis] / self.inertia[axis] * h * dt;
-            let mut e = Vector3::zeros();
-            e[axis] = 1.0;
-            self.rot *= UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_unchecked(e), theta);
+            self.rot *= principal_rotation(axis, theta);
         }
         self.rot.renormalize_fast();
         self.force = Vector3::zeros();
@@ -148,6 +146,22 @@ impl RigidBox {
             (c, n, out[axis])
         }
     }
+}
+
+/// The rotation by `theta` about body axis `axis` as a unit quaternion
+/// `(cos(theta/2), sin(theta/2) e)`. A step turns the box by far less than 0.1 rad, where
+/// the half angle's sine and cosine come from a short series (`fast_tree`'s angle step,
+/// exact to round-off there) instead of a libm call.
+fn principal_rotation(axis: usize, theta: f64) -> UnitQuaternion<f64> {
+    let half = 0.5 * theta;
+    let (s, c) = if half.abs() <= crate::fast_tree::MAX_STEP {
+        crate::fast_tree::advance_sin_cos(0.0, 1.0, half)
+    } else {
+        half.sin_cos()
+    };
+    let mut v = Vector3::zeros();
+    v[axis] = s;
+    UnitQuaternion::new_unchecked(nalgebra::Quaternion::from_parts(c, v))
 }
 
 /// Table and support block with the corner contact constants.
@@ -240,6 +254,20 @@ impl Ground {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn principal_rotations_are_those_of_axis_and_angle() {
+        for axis in 0..3 {
+            let mut e = Vector3::zeros();
+            e[axis] = 1.0;
+            let e = nalgebra::Unit::new_unchecked(e);
+            for theta in [0.0, 1e-6, -3e-4, 0.02, -0.099, 0.1, 0.5, -2.0] {
+                let a = principal_rotation(axis, theta);
+                let b = UnitQuaternion::from_axis_angle(&e, theta);
+                assert!((a.coords - b.coords).amax() < 1e-16, "{axis} {theta}");
+            }
+        }
+    }
 
     fn scene() -> Scene {
         let path =
