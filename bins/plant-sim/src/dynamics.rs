@@ -132,9 +132,10 @@ impl JointParams {
     /// conserves energy); it is stable while `sqrt(k / M_jj) dt < 2`, far from the case for
     /// the shipped stops at 10 kHz (below 0.3).
     fn passive(&self, q: f64, qd: f64) -> (f64, f64) {
-        let (sg, slope) = smooth_sign(qd / self.coulomb_velocity);
+        let inv_v = 1.0 / self.coulomb_velocity;
+        let (sg, slope) = smooth_sign(qd * inv_v);
         let mut tau = -self.viscous * qd - self.coulomb * sg;
-        let mut d = self.viscous + self.coulomb / self.coulomb_velocity * slope;
+        let mut d = self.viscous + self.coulomb * inv_v * slope;
         let pen = if q < self.limits.0 {
             q - self.limits.0
         } else if q > self.limits.1 {

@@ -163,15 +163,18 @@ impl FingerDrive {
     pub fn step_motors(&mut self, u: &[f64; 5], q: &Vector4<f64>, dt: f64) {
         let m = &self.motor;
         let h = dt / f64::from(self.substeps);
+        // the motor constants' quotients once (divisions are the cost of this loop)
+        let inv_v = 1.0 / m.coulomb_velocity;
+        let c_over_v = m.coulomb * inv_v;
+        let back = m.stall_torque / m.no_load_speed + m.viscous;
         for _ in 0..self.substeps {
             let f = tensions(&self.tendons, q, &self.alpha);
             let tau_t = self.tendons.b.transpose() * f;
             for j in 0..5 {
                 let w = self.alpha_d[j];
-                let (th, slope) = crate::dynamics::smooth_sign(w / m.coulomb_velocity);
-                let c_slope = m.coulomb / m.coulomb_velocity * slope;
+                let (th, slope) = crate::dynamics::smooth_sign(w * inv_v);
+                let c_slope = c_over_v * slope;
                 let drive = m.stall_torque * clamp_duty(u[j]);
-                let back = m.stall_torque / m.no_load_speed + m.viscous;
                 let num = m.inertia * w + h * (drive + tau_t[j] - m.coulomb * th + c_slope * w);
                 let w_new = num / (m.inertia + h * (back + c_slope));
                 self.alpha_d[j] = w_new;

@@ -114,11 +114,19 @@ impl RigidBox {
         self.v += dt * (self.force / self.mass + gravity);
         self.l += dt * self.torque;
         self.x += dt * self.v;
+        // the body-frame momentum, turned along with the frame by each piece (L itself
+        // stays: the drift is torque-free)
+        let mut pi = self.rot.inverse_transform_vector(&self.l);
+        let mut turn = UnitQuaternion::identity();
         for (axis, h) in [(0, 0.5), (1, 0.5), (2, 1.0), (1, 0.5), (0, 0.5)] {
-            let pi = self.rot.inverse_transform_vector(&self.l);
             let theta = pi[axis] / self.inertia[axis] * h * dt;
-            self.rot *= principal_rotation(axis, theta);
+            let (q, sin, cos) = principal_rotation(axis, theta);
+            turn *= q;
+            // R' = R Rot(e, theta): pi' = Rot(e, -theta) pi
+            let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
+            (pi[a], pi[b]) = (cos * pi[a] + sin * pi[b], cos * pi[b] - sin * pi[a]);
         }
+        self.rot *= turn;
         self.rot.renormalize_fast();
         self.force = Vector3::zeros();
         self.torque = Vector3::zeros();
@@ -149,10 +157,10 @@ impl RigidBox {
 }
 
 /// The rotation by `theta` about body axis `axis` as a unit quaternion
-/// `(cos(theta/2), sin(theta/2) e)`. A step turns the box by far less than 0.1 rad, where
-/// the half angle's sine and cosine come from a short series (`fast_tree`'s angle step,
-/// exact to round-off there) instead of a libm call.
-fn principal_rotation(axis: usize, theta: f64) -> UnitQuaternion<f64> {
+/// `(cos(theta/2), sin(theta/2) e)`, with `sin theta` and `cos theta`. A step turns the box
+/// by far less than 0.1 rad, where the half angle's sine and cosine come from a short
+/// series (`fast_tree`'s angle step, exact to round-off there) instead of a libm call.
+fn principal_rotation(axis: usize, theta: f64) -> (UnitQuaternion<f64>, f64, f64) {
     let half = 0.5 * theta;
     let (s, c) = if half.abs() <= crate::fast_tree::MAX_STEP {
         crate::fast_tree::advance_sin_cos(0.0, 1.0, half)
@@ -161,7 +169,8 @@ fn principal_rotation(axis: usize, theta: f64) -> UnitQuaternion<f64> {
     };
     let mut v = Vector3::zeros();
     v[axis] = s;
-    UnitQuaternion::new_unchecked(nalgebra::Quaternion::from_parts(c, v))
+    let q = UnitQuaternion::new_unchecked(nalgebra::Quaternion::from_parts(c, v));
+    (q, 2.0 * s * c, c * c - s * s)
 }
 
 /// Table and support block with the corner contact constants.
@@ -208,9 +217,18 @@ impl Ground {
 
     /// Penetration depth (> 0 in contact) of the world point `p` and the surface it is in.
     pub fn penetration(&self, p: &Vector3<f64>) -> Option<(f64, Surface)> {
-        let local = self
-            .support_rot
-            .inverse_transform_vector(&(p - self.support_center.coords));
+        let to_support = self.support_rot.to_rotation_matrix().matrix().transpose();
+        self.penetration_in(&to_support, p)
+    }
+
+    /// [`Ground::penetration`] with the world-to-support rotation given (computed once for
+    /// the eight corners).
+    fn penetration_in(
+        &self,
+        to_support: &Matrix3<f64>,
+        p: &Vector3<f64>,
+    ) -> Option<(f64, Surface)> {
+        let local = to_support * (p - self.support_center.coords);
         let h = self.support_half;
         if local.x.abs() <= h.x && local.y.abs() <= h.y && local.z.abs() <= h.z {
             return Some((h.z - local.z, Surface::Support));
@@ -223,6 +241,8 @@ impl Ground {
     pub fn apply_contacts(&self, body: &mut RigidBox) -> usize {
         let n = Vector3::z();
         let w = body.omega();
+        let r = *body.rot.to_rotation_matrix().matrix();
+        let to_support = self.support_rot.to_rotation_matrix().matrix().transpose();
         let mut touching = 0;
         for c in 0..8 {
             let s = Vector3::new(
@@ -231,8 +251,8 @@ impl Ground {
                 if c & 4 == 0 { -1.0 } else { 1.0 },
             )
             .component_mul(&body.half);
-            let p = body.point(&s);
-            let Some((depth, _)) = self.penetration(&p) else {
+            let p = body.x + r * s;
+            let Some((depth, _)) = self.penetration_in(&to_support, &p) else {
                 continue;
             };
             let vp = body.v + w.cross(&(p - body.x));
@@ -262,9 +282,10 @@ mod tests {
             e[axis] = 1.0;
             let e = nalgebra::Unit::new_unchecked(e);
             for theta in [0.0, 1e-6, -3e-4, 0.02, -0.099, 0.1, 0.5, -2.0] {
-                let a = principal_rotation(axis, theta);
+                let (a, sin, cos) = principal_rotation(axis, theta);
                 let b = UnitQuaternion::from_axis_angle(&e, theta);
                 assert!((a.coords - b.coords).amax() < 1e-16, "{axis} {theta}");
+                assert!((sin - theta.sin()).abs() < 1e-15 && (cos - theta.cos()).abs() < 1e-15);
             }
         }
     }

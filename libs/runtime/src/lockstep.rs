@@ -271,12 +271,12 @@ impl LockstepMaster {
     }
 
     fn drain_acks(&mut self) -> Result<(), RuntimeError> {
-        let service = self.rt.names().sim_ack();
         loop {
+            // (the service name only on an error: this runs twice a tick)
             let sample = self
                 .acks
                 .receive()
-                .map_err(|e| RuntimeError::io(&service, "receive", e))?;
+                .map_err(|e| RuntimeError::io(&self.rt.names().sim_ack(), "receive", e))?;
             let Some(sample) = sample else { return Ok(()) };
             let ack = *sample.payload();
             drop(sample);
