@@ -32,7 +32,28 @@ fn plant_log_rtf(log: &str) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-fn with_participant(round: usize, spin_us: u64, part_spin_us: u64) -> (f64, f64) {
+/// Pins `pid` (0: this thread) to CPU `cpu`.
+fn pin_to(pid: libc::pid_t, cpu: usize) {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; the calls only read it
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+}
+
+fn unpin() {
+    // SAFETY: as in `pin_to`
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for c in 0..libc::CPU_SETSIZE as usize {
+            libc::CPU_SET(c, &mut set);
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+}
+
+fn with_participant(round: usize, spin_us: u64, part_spin_us: u64, pin: bool) -> (f64, f64) {
     let domain = Domain::new(&format!("rtf{round}-{spin_us}-{part_spin_us}"));
     let dur = SIM_S.to_string();
     let spin = spin_us.to_string();
@@ -54,6 +75,11 @@ fn with_participant(round: usize, spin_us: u64, part_spin_us: u64) -> (f64, f64)
             &spin,
         ],
     );
+    if pin {
+        let pid = sim.child.as_ref().expect("child").id() as libc::pid_t;
+        pin_to(pid, 0);
+        pin_to(0, 1);
+    }
     let seen = participate(
         &domain.0,
         "rtf-ctl",
@@ -118,11 +144,18 @@ fn main() {
     // the master sleeping on the acks (the whole system's setting: ten participants on two
     // CPUs), then spinning up to 50 us for them (one participant: the other CPU is its own),
     // then the participant spinning up to 200 us for the ring as well
-    for (spin_us, part_spin_us) in [(0, 0), (50, 0), (50, 200)] {
+    for (spin_us, part_spin_us, pin) in [
+        (0, 0, false),
+        (50, 0, false),
+        (50, 200, false),
+        (50, 200, true),
+    ] {
         for round in 0..3 {
-            let (p, l) = with_participant(round, spin_us, part_spin_us);
+            let (p, l) = with_participant(round, spin_us, part_spin_us, pin);
+            unpin();
+            let pinned = if pin { ", pinned" } else { "" };
             println!(
-                "plant-sim lockstep + 1 acking participant, spin master {spin_us:2} us / participant {part_spin_us:3} us, round {round}: RTF {p:6.2}x (participant), {l:6.2}x (plant-sim log)"
+                "plant-sim lockstep + 1 acking participant, spin master {spin_us:2} us / participant {part_spin_us:3} us{pinned}, round {round}: RTF {p:6.2}x (participant), {l:6.2}x (plant-sim log)"
             );
         }
     }

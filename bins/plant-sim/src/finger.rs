@@ -33,6 +33,8 @@
 
 use nalgebra::{SMatrix, SVector, Vector4};
 
+use crate::lanes::{F4, LANES, wide_lanes_available};
+
 /// Motor model at the output shaft.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MotorParams {
@@ -205,9 +207,257 @@ impl FingerDrive {
     }
 }
 
+/// The four fingers' drives evaluated side by side, one lane per finger: the same (4.65)
+/// tensions, `-A^T f` joint torques and implicit motor steps as [`FingerDrive`]'s
+/// methods (which stay the reference; a test compares them), in a quarter of the
+/// instructions and divisions. The drives' state stays in the four [`FingerDrive`]s.
+#[derive(Debug, Clone)]
+pub struct DriveLanes {
+    /// `A[r][c]`, `B[r][c]`, stiffness and pretension of tendon `r`, per finger
+    a: [[F4; 4]; 6],
+    b: [[F4; 5]; 6],
+    k: [F4; 6],
+    f0: [F4; 6],
+    inertia: F4,
+    stall: F4,
+    coulomb: F4,
+    /// `1 / v` of the Coulomb regularization, and `c / v`
+    inv_v: F4,
+    c_over_v: F4,
+    /// the speed-proportional motor torque slope `tau_stall / w0 + b`
+    back: F4,
+    substeps: u32,
+    wide: bool,
+}
+
+impl DriveLanes {
+    /// The lanes of four drives; `None` when they need different motor substeps.
+    pub fn new(drives: &[FingerDrive; LANES]) -> Option<Self> {
+        if drives.iter().any(|d| d.substeps != drives[0].substeps) {
+            return None;
+        }
+        let lane = |f: &dyn Fn(&FingerDrive) -> f64| F4::from_fn(|l| f(&drives[l]));
+        Some(Self {
+            a: std::array::from_fn(|r| std::array::from_fn(|c| lane(&|d| d.tendons.a[(r, c)]))),
+            b: std::array::from_fn(|r| std::array::from_fn(|c| lane(&|d| d.tendons.b[(r, c)]))),
+            k: std::array::from_fn(|r| lane(&|d| d.tendons.stiffness[r])),
+            f0: std::array::from_fn(|r| lane(&|d| d.tendons.pretension[r])),
+            inertia: lane(&|d| d.motor.inertia),
+            stall: lane(&|d| d.motor.stall_torque),
+            coulomb: lane(&|d| d.motor.coulomb),
+            inv_v: lane(&|d| 1.0 / d.motor.coulomb_velocity),
+            c_over_v: lane(&|d| d.motor.coulomb / d.motor.coulomb_velocity),
+            back: lane(&|d| d.motor.stall_torque / d.motor.no_load_speed + d.motor.viscous),
+            substeps: drives[0].substeps,
+            wide: wide_lanes_available(),
+        })
+    }
+
+    /// Uses the 256-bit lane code if `wide` and the CPU has it (the default).
+    pub fn set_wide(&mut self, wide: bool) {
+        self.wide = wide && wide_lanes_available();
+    }
+
+    /// (4.65) for the four fingers at joint angles `q[f][j]` and motor angles `alpha[f]`.
+    #[inline(always)]
+    fn tensions(&self, q: &[F4; 4], alpha: &[F4; 5]) -> [F4; 6] {
+        let mut f = [F4::default(); 6];
+        for r in 0..6 {
+            let mut aq = F4::default();
+            for c in 0..4 {
+                aq = aq + self.a[r][c] * q[c];
+            }
+            let mut ba = F4::default();
+            for c in 0..5 {
+                ba = ba + self.b[r][c] * alpha[c];
+            }
+            f[r] = (self.k[r] * (aq - ba) + self.f0[r]).max0();
+        }
+        f
+    }
+
+    /// [`FingerDrive::joint_torques`] of the four drives: the tensions at the finger joint
+    /// angles `q` (finger `f`'s at `q[4 f..4 f + 4]`) into each drive, and `-A^T f` added
+    /// to `tau` (same layout).
+    pub fn joint_torques(&self, drives: &mut [FingerDrive; LANES], q: &[f64], tau: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if self.wide {
+            // SAFETY: `wide` is only set when the CPU has AVX2 and FMA
+            return unsafe { self.joint_torques_wide(drives, q, tau) };
+        }
+        self.joint_torques_lanes(drives, q, tau);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn joint_torques_wide(&self, drives: &mut [FingerDrive; LANES], q: &[f64], tau: &mut [f64]) {
+        self.joint_torques_lanes(drives, q, tau);
+    }
+
+    #[inline(always)]
+    fn joint_torques_lanes(&self, drives: &mut [FingerDrive; LANES], q: &[f64], tau: &mut [f64]) {
+        let ql: [F4; 4] = std::array::from_fn(|j| F4::from_fn(|f| q[4 * f + j]));
+        let al: [F4; 5] = std::array::from_fn(|m| F4::from_fn(|f| drives[f].alpha[m]));
+        let t = self.tensions(&ql, &al);
+        for j in 0..4 {
+            let mut x = F4::default();
+            for r in 0..6 {
+                x = x + self.a[r][j] * t[r];
+            }
+            for f in 0..LANES {
+                tau[4 * f + j] -= x.0[f];
+            }
+        }
+        for (f, d) in drives.iter_mut().enumerate() {
+            for r in 0..6 {
+                d.tension[r] = t[r].0[f];
+            }
+        }
+    }
+
+    /// [`FingerDrive::step_motors`] of the four drives under duties `u[f]`, the joints at
+    /// `q` (as in [`DriveLanes::joint_torques`]).
+    pub fn step_motors(
+        &self,
+        drives: &mut [FingerDrive; LANES],
+        u: &[[f64; 5]; LANES],
+        q: &[f64],
+        dt: f64,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if self.wide {
+            // SAFETY: `wide` is only set when the CPU has AVX2 and FMA
+            return unsafe { self.step_motors_wide(drives, u, q, dt) };
+        }
+        self.step_motors_lanes(drives, u, q, dt);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn step_motors_wide(
+        &self,
+        drives: &mut [FingerDrive; LANES],
+        u: &[[f64; 5]; LANES],
+        q: &[f64],
+        dt: f64,
+    ) {
+        self.step_motors_lanes(drives, u, q, dt);
+    }
+
+    #[inline(always)]
+    fn step_motors_lanes(
+        &self,
+        drives: &mut [FingerDrive; LANES],
+        u: &[[f64; 5]; LANES],
+        q: &[f64],
+        dt: f64,
+    ) {
+        let ql: [F4; 4] = std::array::from_fn(|j| F4::from_fn(|f| q[4 * f + j]));
+        let mut al: [F4; 5] = std::array::from_fn(|m| F4::from_fn(|f| drives[f].alpha[m]));
+        let mut wl: [F4; 5] = std::array::from_fn(|m| F4::from_fn(|f| drives[f].alpha_d[m]));
+        let duty: [F4; 5] = std::array::from_fn(|m| F4::from_fn(|f| clamp_duty(u[f][m])));
+        let h = F4::splat(dt / f64::from(self.substeps));
+        let one = F4::splat(1.0);
+        for _ in 0..self.substeps {
+            let t = self.tensions(&ql, &al);
+            for m in 0..5 {
+                let mut tau_t = F4::default();
+                for r in 0..6 {
+                    tau_t = tau_t + self.b[r][m] * t[r];
+                }
+                let w = wl[m];
+                // smooth sign and its slope, as `dynamics::smooth_sign`
+                let x = w * self.inv_v;
+                let rr = one / (one + x * x).sqrt();
+                let (th, slope) = (x * rr, rr * rr * rr);
+                let c_slope = self.c_over_v * slope;
+                let drive = self.stall * duty[m];
+                let num = self.inertia * w + h * (drive + tau_t - self.coulomb * th + c_slope * w);
+                let w_new = num / (self.inertia + h * (self.back + c_slope));
+                wl[m] = w_new;
+                al[m] = al[m] + h * w_new;
+            }
+        }
+        for (f, d) in drives.iter_mut().enumerate() {
+            for m in 0..5 {
+                d.alpha[m] = al[m].0[f];
+                d.alpha_d[m] = wl[m].0[f];
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+
+    #[test]
+    fn drive_lanes_agree_with_the_drives_in_both_widths() {
+        let mut rng = crate::noise::SplitMix64::new(21);
+        for wide in [false, true] {
+            let mut scalar: [FingerDrive; 4] = std::array::from_fn(|i| {
+                let mut t = tendons();
+                t.stiffness *= 1.0 + 0.1 * i as f64; // four different fingers
+                let q0 = Vector4::new(0.1 * i as f64, 0.2, -0.1, 0.3);
+                FingerDrive::new(t, MotorParams::hs81mg(), &q0, 1e-4)
+            });
+            let mut lanes = scalar.clone();
+            let mut dl = DriveLanes::new(&lanes).expect("same substeps");
+            dl.set_wide(wide);
+            let mut q = [0.0; 16];
+            let mut slack = 0;
+            for step in 0..2000 {
+                for x in &mut q {
+                    *x += 1e-3 * (2.0 * rng.next_f64() - 1.0);
+                }
+                let u: [[f64; 5]; 4] = std::array::from_fn(|f| {
+                    std::array::from_fn(|m| {
+                        // saturated, NaN and ordinary duties
+                        if step % 97 == 0 && m == 2 {
+                            f64::NAN
+                        } else {
+                            1.5 * (2.0 * rng.next_f64() - 1.0) + 0.1 * f as f64
+                        }
+                    })
+                });
+                let (mut t1, mut t2) = ([0.0; 16], [0.0; 16]);
+                for f in 0..4 {
+                    let qf = Vector4::from_column_slice(&q[4 * f..4 * f + 4]);
+                    let t = scalar[f].joint_torques(&qf);
+                    t1[4 * f..4 * f + 4].copy_from_slice(t.as_slice());
+                    scalar[f].step_motors(&u[f], &qf, 1e-4);
+                }
+                dl.joint_torques(&mut lanes, &q, &mut t2);
+                dl.step_motors(&mut lanes, &u, &q, 1e-4);
+                for i in 0..16 {
+                    assert!(
+                        (t1[i] - t2[i]).abs() < 1e-12,
+                        "torque {i}: {} vs {}",
+                        t1[i],
+                        t2[i]
+                    );
+                }
+                slack += scalar
+                    .iter()
+                    .filter(|d| d.tension.as_slice().contains(&0.0))
+                    .count();
+                for f in 0..4 {
+                    let (a, b) = (&scalar[f], &lanes[f]);
+                    assert!(
+                        (a.tension - b.tension).amax() < 1e-10,
+                        "tension of finger {f}"
+                    );
+                    assert!((a.alpha - b.alpha).amax() < 1e-12, "alpha of finger {f}");
+                    assert!(
+                        (a.alpha_d - b.alpha_d).amax() < 1e-9,
+                        "alpha_d of finger {f}"
+                    );
+                }
+            }
+            // the clamp at zero happened on the way (slack tendons are in the comparison)
+            assert!(slack > 0, "no tendon went slack");
+        }
+    }
 
     /// A DIST-Hand-like finger: T1-T4 on joints 2-4 in an n+1 arrangement, T5/T6 antagonists
     /// on joint 1 driven by motor 5 (one pulley, opposite sides).

@@ -18,7 +18,7 @@
 //! once at construction; the same code runs in 128-bit SSE2 otherwise). The results are
 //! `FastTree`'s to round-off: the tests compare M, h, poses and the potential energy.
 
-use std::ops::{Add, AddAssign, Mul, Sub};
+use std::ops::{Add, AddAssign, Sub};
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
@@ -27,11 +27,10 @@ use handarm_model::Tree;
 use crate::PlantError;
 use crate::dynamics::{Dynamics, TreeFactor};
 use crate::fast_tree::{EXACT_EVERY, FastBody, Inertia0, MAX_STEP, Scratch, advance_sin_cos};
+use crate::lanes::{F4, LANES, wide_lanes_available};
 
 /// Joints of the arm chain.
 const ARM: usize = 6;
-/// Fingers: the lanes.
-const LANES: usize = 4;
 /// Joints of each finger chain.
 const LEVELS: usize = 4;
 
@@ -41,62 +40,6 @@ const ROW: usize = LEVELS + ARM;
 /// Index of level `j` of finger `f` in the tree.
 const fn idx(f: usize, j: usize) -> usize {
     ARM + LEVELS * f + j
-}
-
-/// One `f64` per finger.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-#[repr(C, align(32))]
-struct F4([f64; LANES]);
-
-impl F4 {
-    #[inline(always)]
-    fn splat(x: f64) -> Self {
-        F4([x; LANES])
-    }
-    #[inline(always)]
-    fn from_fn(f: impl Fn(usize) -> f64) -> Self {
-        F4([f(0), f(1), f(2), f(3)])
-    }
-    #[inline(always)]
-    fn sum(self) -> f64 {
-        (self.0[0] + self.0[1]) + (self.0[2] + self.0[3])
-    }
-}
-
-impl Add for F4 {
-    type Output = F4;
-    #[inline(always)]
-    fn add(self, o: F4) -> F4 {
-        let (a, b) = (self.0, o.0);
-        F4([a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]])
-    }
-}
-
-impl Sub for F4 {
-    type Output = F4;
-    #[inline(always)]
-    fn sub(self, o: F4) -> F4 {
-        let (a, b) = (self.0, o.0);
-        F4([a[0] - b[0], a[1] - b[1], a[2] - b[2], a[3] - b[3]])
-    }
-}
-
-impl Mul for F4 {
-    type Output = F4;
-    #[inline(always)]
-    fn mul(self, o: F4) -> F4 {
-        let (a, b) = (self.0, o.0);
-        F4([a[0] * b[0], a[1] * b[1], a[2] * b[2], a[3] * b[3]])
-    }
-}
-
-impl std::ops::Div for F4 {
-    type Output = F4;
-    #[inline(always)]
-    fn div(self, o: F4) -> F4 {
-        let (a, b) = (self.0, o.0);
-        F4([a[0] / b[0], a[1] / b[1], a[2] / b[2], a[3] / b[3]])
-    }
 }
 
 /// One 3-vector per finger.
@@ -967,18 +910,6 @@ fn back<const J: usize>(hf: &HandFactor, bf: &mut [F4; LEVELS], ba: &[f64; ARM])
         x = x - r[J + 1 + u] * F4::splat(ba[ARM - 1 - u]);
     }
     bf[J] = x / r[0];
-}
-
-/// The CPU runs the 256-bit lane code.
-fn wide_lanes_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
 }
 
 impl Dynamics for HandTree {

@@ -25,6 +25,7 @@ mod error;
 pub mod fast_tree;
 pub mod finger;
 pub mod hand_tree;
+mod lanes;
 pub mod noise;
 pub mod object;
 pub mod plant;

@@ -30,7 +30,7 @@ use handarm_model::{Chain, HandArm, Tree, TreeWorkspace, skew};
 use crate::PlantError;
 use crate::contact::{TipContact, TipContactParams, TipState};
 use crate::dynamics::{Dynamics, JointParams, JointSpace};
-use crate::finger::{FingerDrive, MotorParams, TendonParams};
+use crate::finger::{DriveLanes, FingerDrive, MotorParams, TendonParams};
 use crate::hand_tree::HandTree;
 use crate::noise::{SplitMix64, measure};
 use crate::object::{Ground, RigidBox};
@@ -175,6 +175,8 @@ pub struct Plant {
     zeros: DVector<f64>,
     tau: DVector<f64>,
     drives: [FingerDrive; 4],
+    /// the four drives in lanes (`None`: they need different motor substeps)
+    drive_lanes: Option<DriveLanes>,
     object: RigidBox,
     ground: Ground,
     tips: [TipContact; 4],
@@ -331,6 +333,7 @@ impl Plant {
             gravity_torque: DVector::zeros(DOF),
             zeros: DVector::zeros(DOF),
             tau: DVector::zeros(DOF),
+            drive_lanes: DriveLanes::new(&drives),
             drives,
             object: RigidBox::from_scene(scene),
             ground: Ground::from_scene(scene),
@@ -525,11 +528,20 @@ impl Plant {
         self.tau.fill(0.0);
         self.tau.as_mut_slice()[..6].copy_from_slice(&self.servo.torque);
         // 2. tendons
-        for i in 0..4 {
-            let q = Vector4::from_column_slice(&self.joints.q.as_slice()[6 + 4 * i..10 + 4 * i]);
-            let t = self.drives[i].joint_torques(&q);
-            for j in 0..4 {
-                self.tau[6 + 4 * i + j] += t[j];
+        if let Some(lanes) = &self.drive_lanes {
+            lanes.joint_torques(
+                &mut self.drives,
+                &self.joints.q.as_slice()[6..],
+                &mut self.tau.as_mut_slice()[6..],
+            );
+        } else {
+            for i in 0..4 {
+                let q =
+                    Vector4::from_column_slice(&self.joints.q.as_slice()[6 + 4 * i..10 + 4 * i]);
+                let t = self.drives[i].joint_torques(&q);
+                for j in 0..4 {
+                    self.tau[6 + 4 * i + j] += t[j];
+                }
             }
         }
         // 3.-4. fingertips, from the tree's poses and body velocities at this state (those
@@ -560,9 +572,19 @@ impl Plant {
         // 5. box on table and support
         self.ground.apply_contacts(&mut self.object);
         // 6. motors, against the tendon forces of the current state
-        for i in 0..4 {
-            let q = Vector4::from_column_slice(&self.joints.q.as_slice()[6 + 4 * i..10 + 4 * i]);
-            self.drives[i].step_motors(&inputs.motor_cmd[i], &q, dt);
+        if let Some(lanes) = &self.drive_lanes {
+            lanes.step_motors(
+                &mut self.drives,
+                &inputs.motor_cmd,
+                &self.joints.q.as_slice()[6..],
+                dt,
+            );
+        } else {
+            for i in 0..4 {
+                let q =
+                    Vector4::from_column_slice(&self.joints.q.as_slice()[6 + 4 * i..10 + 4 * i]);
+                self.drives[i].step_motors(&inputs.motor_cmd[i], &q, dt);
+            }
         }
         // 7. tree and box
         self.joints
