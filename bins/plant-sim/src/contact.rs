@@ -69,6 +69,8 @@ pub struct TipContact {
     pub force: Vector3<f64>,
     /// friction-cone margin `atan(mu) - angle(F^(o), -n)`, rad (`atan(mu)` when not engaged)
     pub margin: f64,
+    /// `(mu, atan mu)` of the last update (saves a libm call per step)
+    cone: (f64, f64),
 }
 
 /// (2.113): velocity of P_o relative to the fingertip frame, all in world.
@@ -92,15 +94,28 @@ pub fn contact_force(
 /// (world): `atan(mu)` minus the angle between the force and the inward normal, rad.
 /// Negative when outside the cone or pulling.
 pub fn cone_margin(f_obj: &Vector3<f64>, n: &Vector3<f64>, mu: f64) -> f64 {
+    margin_in_cone(f_obj, n, mu.atan())
+}
+
+/// [`cone_margin`] for the cone of half angle `half` (`atan(mu)`), rad.
+fn margin_in_cone(f_obj: &Vector3<f64>, n: &Vector3<f64>, half: f64) -> f64 {
     let norm = f_obj.norm();
     if norm == 0.0 {
-        return mu.atan();
+        return half;
     }
     let c = (-f_obj.dot(n) / norm).clamp(-1.0, 1.0);
-    mu.atan() - c.acos()
+    half - c.acos()
 }
 
 impl TipContact {
+    /// The friction cone's half angle `atan(mu)`, rad.
+    fn cone_half_angle(&mut self, mu: f64) -> f64 {
+        if self.cone.0 != mu {
+            self.cone = (mu, mu.atan());
+        }
+        self.cone.1
+    }
+
     /// Updates engagement and computes the force of this step; applies `-F` to the body
     /// (2.118)-(2.119) and returns `F` on the finger (world; to be mapped by (2.117)).
     pub fn update(
@@ -126,14 +141,15 @@ impl TipContact {
         }
         if !self.engaged {
             self.force = Vector3::zeros();
-            self.margin = body.mu.atan();
+            self.margin = self.cone_half_angle(body.mu);
             self.violating = false;
             return self.force;
         }
         let mut p_o = body.point(&self.sigma);
         let mut f = contact_force(params, body, &p_o, tip);
         let n = body.rot.transform_vector(&self.normal);
-        let margin = cone_margin(&(-f), &n, body.mu);
+        let half = self.cone_half_angle(body.mu);
+        let margin = margin_in_cone(&(-f), &n, half);
         let pushing = f.dot(&n) > 0.0; // on the finger, along the outward normal
         let big = f.norm() > params.force_floor;
         if margin >= 0.0 && big {

@@ -106,6 +106,14 @@ pub fn tensions(t: &TendonParams, q: &Vector4<f64>, alpha: &SVector<f64, 5>) -> 
     f
 }
 
+/// A speed below the smallest normal `f64` (2.2e-308 rad/s) is zero. An idle motor's speed
+/// decays geometrically under its damping and would end up subnormal, where every operation
+/// on it is microcode-assisted and many times slower; no physical quantity is lost.
+#[inline(always)]
+fn flush_subnormal(w: f64) -> f64 {
+    if w.abs() < f64::MIN_POSITIVE { 0.0 } else { w }
+}
+
 /// Clamps a motor command to [-1, 1]; non-finite commands give 0.
 pub fn clamp_duty(u: f64) -> f64 {
     if u.is_finite() {
@@ -178,7 +186,7 @@ impl FingerDrive {
                 let c_slope = c_over_v * slope;
                 let drive = m.stall_torque * clamp_duty(u[j]);
                 let num = m.inertia * w + h * (drive + tau_t[j] - m.coulomb * th + c_slope * w);
-                let w_new = num / (m.inertia + h * (back + c_slope));
+                let w_new = flush_subnormal(num / (m.inertia + h * (back + c_slope)));
                 self.alpha_d[j] = w_new;
                 self.alpha[j] += h * w_new;
             }
@@ -374,6 +382,7 @@ impl DriveLanes {
                 let drive = self.stall * duty[m];
                 let num = self.inertia * w + h * (drive + tau_t - self.coulomb * th + c_slope * w);
                 let w_new = num / (self.inertia + h * (self.back + c_slope));
+                let w_new = F4::from_fn(|l| flush_subnormal(w_new.0[l]));
                 wl[m] = w_new;
                 al[m] = al[m] + h * w_new;
             }
