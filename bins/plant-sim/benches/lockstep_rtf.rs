@@ -1,10 +1,20 @@
 //! Real-time factor of `plant-sim` in lockstep (issue 5): the full thesis scene, controllers
 //! replaced by one participant that acks every 1 ms tick (with a small closed-loop command),
-//! for 5 s simulated, with the master sleeping on the acks, with it spinning for them
-//! (`--lockstep-spin-us 50`), and with the participant spinning for the ring too
-//! (`LockstepParticipant::set_spin`). Also printed, for comparison: plant-sim alone in lockstep (no
-//! participant: publishing and clock without waits), and the bare `Plant` in this process
-//! (no I/O at all: the ceiling). Target >= 20x.
+//! for 5 s simulated each round. Four settings of the handshake:
+//! 1. the master sleeping on the acks, the participant on the ring (the whole system's
+//!    setting: ten participants on two CPUs);
+//! 2. the master spinning up to 50 us for the acks (`--lockstep-spin-us 50`);
+//! 3. the participant spinning up to 200 us for the ring as well
+//!    (`LockstepParticipant::set_spin`): one participant beside the plant on two CPUs, each
+//!    with a CPU of its own;
+//! 4. as 3, with plant-sim pinned to CPU 0 and the participant to CPU 1 (what `--rt --cpu`
+//!    does on a real-time set-up), so that the scheduler never puts the two spinning
+//!    processes on one CPU. This is the issue's measurement: target >= 20x, the median of
+//!    five rounds.
+//!
+//! Also printed, for comparison: plant-sim alone in lockstep (no participant: publishing
+//! and clock without waits), and the bare `Plant` in this process (no I/O at all: the
+//! ceiling).
 //!
 //! `CARGO_TARGET_DIR=... cargo bench -p handarm-plant --bench lockstep_rtf`
 
@@ -141,23 +151,29 @@ fn main() {
     println!("bare Plant::tick in-process, 1 ms ticks:            RTF {b:6.2}x");
     let a = alone();
     println!("plant-sim lockstep, no participant (plant-sim log):  RTF {a:6.2}x");
-    // the master sleeping on the acks (the whole system's setting: ten participants on two
-    // CPUs), then spinning up to 50 us for them (one participant: the other CPU is its own),
-    // then the participant spinning up to 200 us for the ring as well
-    for (spin_us, part_spin_us, pin) in [
+    for (setting, (spin_us, part_spin_us, pin)) in [
         (0, 0, false),
         (50, 0, false),
         (50, 200, false),
         (50, 200, true),
-    ] {
-        for round in 0..3 {
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let rounds = if setting == 3 { 5 } else { 3 };
+        let mut rtf = Vec::new();
+        for round in 0..rounds {
             let (p, l) = with_participant(round, spin_us, part_spin_us, pin);
             unpin();
             let pinned = if pin { ", pinned" } else { "" };
             println!(
-                "plant-sim lockstep + 1 acking participant, spin master {spin_us:2} us / participant {part_spin_us:3} us{pinned}, round {round}: RTF {p:6.2}x (participant), {l:6.2}x (plant-sim log)"
+                "{}. plant-sim lockstep + 1 acking participant, spin master {spin_us:2} us / participant {part_spin_us:3} us{pinned}, round {round}: RTF {p:6.2}x (participant), {l:6.2}x (plant-sim log)",
+                setting + 1
             );
+            rtf.push(p);
         }
+        rtf.sort_by(f64::total_cmp);
+        println!("{}. median RTF {:6.2}x", setting + 1, rtf[rtf.len() / 2]);
     }
-    println!("target >= 20x");
+    println!("target >= 20x (setting 4)");
 }
