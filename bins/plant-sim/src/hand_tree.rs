@@ -12,7 +12,11 @@
 //! * the mass matrix `A_r(q)` of (2.14) by CRBA, `M_ij = S_j . (I^c_i S_i)`, the fingers'
 //!   composites summed over the lanes into the wrist;
 //! * the bias `B_r(q, qd) qd + C_r(q)` of (2.14) by RNEA with `qdd = 0`, the fingers' forces
-//!   summed over the lanes into the wrist.
+//!   summed over the lanes into the wrist; its body velocities give the fingertip
+//!   velocities of (2.114), (2.116) ([`HandTree::velocity`]);
+//! * `M + dt D = L^T L` (Featherstone's sparse factorization of `dynamics::TreeFactor`) and
+//!   its solve, finger rows in lanes, written by the CRBA straight into the factor's
+//!   storage ([`Dynamics::assemble_factor`]).
 //!
 //! On x86-64 CPUs with AVX2 the lane arithmetic is compiled for 256-bit registers (detected
 //! once at construction; the same code runs in 128-bit SSE2 otherwise). The results are
