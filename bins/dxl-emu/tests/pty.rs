@@ -9,7 +9,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use handarm_dynamixel::table;
-use handarm_dynamixel::{Bus, BusConfig, ReplyOutcome};
+use handarm_dynamixel::{Bus, BusConfig, DxlError, ReplyOutcome};
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -70,12 +70,44 @@ fn initial_alpha() -> [f64; 5] {
     plant.finger_sensors(1).motor_angles
 }
 
+/// `op`, repeated (up to 5 times) while it times out: see [`sync_read_except`].
+fn patient<T>(mut op: impl FnMut() -> Result<T, DxlError>) -> Result<T, DxlError> {
+    let mut attempt = 0;
+    loop {
+        attempt += 1;
+        match op() {
+            Err(DxlError::Timeout { .. }) if attempt < 5 => {}
+            r => return r,
+        }
+    }
+}
+
 fn sync_read(bus: &mut Bus<serial2::SerialPort>, cfg: &BusConfig) -> ([u8; 50], [ReplyOutcome; 5]) {
-    let mut data = [0u8; 50];
-    let mut out = [ReplyOutcome::Timeout; 5];
-    bus.sync_read(126, 10, &cfg.ids(), &mut data, &mut out)
-        .unwrap();
-    (data, out)
+    sync_read_except(bus, cfg, &[])
+}
+
+/// A SYNC READ of the present block, repeated (up to 5 reads) while a servo not in `dead`
+/// timed out. The bus waits 3 ms for a reply; with the whole test suite on two cores the
+/// emulator process is now and then descheduled for longer than that, and a missing reply
+/// then is the scheduler's doing, not what the emulator answers (a CI run failed so once,
+/// with servos 14 and 15 late after 300 ms of motion).
+fn sync_read_except(
+    bus: &mut Bus<serial2::SerialPort>,
+    cfg: &BusConfig,
+    dead: &[usize],
+) -> ([u8; 50], [ReplyOutcome; 5]) {
+    let mut attempt = 0;
+    loop {
+        let mut data = [0u8; 50];
+        let mut out = [ReplyOutcome::Timeout; 5];
+        bus.sync_read(126, 10, &cfg.ids(), &mut data, &mut out)
+            .unwrap();
+        let late = (0..5).any(|m| out[m] == ReplyOutcome::Timeout && !dead.contains(&m));
+        attempt += 1;
+        if !late || attempt == 5 {
+            return (data, out);
+        }
+    }
 }
 
 fn alpha(cfg: &BusConfig, data: &[u8; 50], m: usize) -> (f64, f64) {
@@ -94,7 +126,7 @@ fn answers_ping_and_sync_read_and_moves_a_motor_in_velocity_mode() {
     let emu = start("ping", &[]);
     let (mut bus, cfg) = open(&emu);
     for id in cfg.ids() {
-        let (model, fw) = bus.ping(id).unwrap_or_else(|e| panic!("ping {id}: {e}"));
+        let (model, fw) = patient(|| bus.ping(id)).unwrap_or_else(|e| panic!("ping {id}: {e}"));
         assert_eq!((model, fw), (table::XM430_W210, 46));
     }
     assert!(matches!(
@@ -115,8 +147,8 @@ fn answers_ping_and_sync_read_and_moves_a_motor_in_velocity_mode() {
     // velocity mode, torque on, motor 5 (joint 1's pulley) at 0.5 rad/s
     let ids = cfg.ids();
     for &id in &ids {
-        assert!(!bus.write_reg(id, table::OPERATING_MODE, 1).unwrap());
-        bus.write_reg(id, table::TORQUE_ENABLE, 1).unwrap();
+        assert!(!patient(|| bus.write_reg(id, table::OPERATING_MODE, 1)).unwrap());
+        patient(|| bus.write_reg(id, table::TORQUE_ENABLE, 1)).unwrap();
     }
     let mut goal = [0u8; 20];
     let v = table::radps_to_velocity(cfg.servos[4].direction as f64 * 0.5);
@@ -179,12 +211,12 @@ fn injects_crc_errors_dead_servos_and_hardware_errors() {
         "{crc} CRC errors of 500 at rate 0.3 ({ok} ok)"
     );
     let mut e = [0u8];
-    bus.read(13, table::HARDWARE_ERROR_STATUS.addr, &mut e).ok();
+    patient(|| bus.read(13, table::HARDWARE_ERROR_STATUS.addr, &mut e)).ok();
     assert_eq!(e[0], table::HW_OVERLOAD);
     // the control file: no more CRC errors, servo 12 dead
     std::fs::write(&control, "crc_error_rate = 0.0\ndead = [12]\n").unwrap();
     std::thread::sleep(Duration::from_millis(200));
-    let (_, out) = sync_read(&mut bus, &cfg);
+    let (_, out) = sync_read_except(&mut bus, &cfg, &[1]);
     assert_eq!(out[1], ReplyOutcome::Timeout);
     assert!(
         out.iter().enumerate().all(|(m, o)| m == 1 || !o.is_fault()),
