@@ -46,6 +46,25 @@ const fn idx(f: usize, j: usize) -> usize {
     ARM + LEVELS * f + j
 }
 
+/// Parent of joint `i` in the hand-arm tree: the joint below in the arm chain or the
+/// finger, the arm's last joint for a finger's first.
+const fn parent(i: usize) -> Option<usize> {
+    match finger_level(i) {
+        _ if i == 0 => None,
+        Some((_, 0)) => Some(ARM - 1),
+        _ => Some(i - 1),
+    }
+}
+
+/// `(f, j)` of joint `i` if it is a finger's (the inverse of [`idx`]), `None` for the arm.
+const fn finger_level(i: usize) -> Option<(usize, usize)> {
+    if i < ARM {
+        None
+    } else {
+        Some(((i - ARM) / LEVELS, (i - ARM) % LEVELS))
+    }
+}
+
 /// One 3-vector per finger.
 #[derive(Debug, Clone, Copy, Default)]
 struct V4 {
@@ -329,15 +348,7 @@ impl HandTree {
     /// the arm's last body. Any other shape is a [`PlantError::Model`].
     pub fn new(tree: &Tree) -> Result<Self, PlantError> {
         let bodies = tree.bodies();
-        let parent_ok = |i: usize| {
-            let want = match i {
-                0 => None,
-                1..ARM => Some(i - 1),
-                _ if (i - ARM).is_multiple_of(LEVELS) => Some(ARM - 1),
-                _ => Some(i - 1),
-            };
-            bodies[i].parent == want
-        };
+        let parent_ok = |i: usize| bodies[i].parent == parent(i);
         if bodies.len() != ARM + LANES * LEVELS || !(0..bodies.len()).all(parent_ok) {
             return Err(PlantError::Model {
                 what: format!(
@@ -389,21 +400,17 @@ impl HandTree {
 
     /// Pose of body `i` (rotation, origin) in the base frame at the last [`HandTree::update`].
     pub fn frame(&self, i: usize) -> (Matrix3<f64>, Vector3<f64>) {
-        if i < ARM {
-            (self.arm_s[i].rot, self.arm_s[i].o)
-        } else {
-            let (f, j) = ((i - ARM) / LEVELS, (i - ARM) % LEVELS);
-            (self.ls[j].rot.lane(f), self.ls[j].o.lane(f))
+        match finger_level(i) {
+            None => (self.arm_s[i].rot, self.arm_s[i].o),
+            Some((f, j)) => (self.ls[j].rot.lane(f), self.ls[j].o.lane(f)),
         }
     }
 
     /// Joint axis `i` in the base frame (direction, a point on it) at the last update.
     pub fn axis(&self, i: usize) -> (Vector3<f64>, Vector3<f64>) {
-        if i < ARM {
-            (self.arm_s[i].s, self.arm_s[i].o)
-        } else {
-            let (f, j) = ((i - ARM) / LEVELS, (i - ARM) % LEVELS);
-            (self.ls[j].s.lane(f), self.ls[j].o.lane(f))
+        match finger_level(i) {
+            None => (self.arm_s[i].s, self.arm_s[i].o),
+            Some((f, j)) => (self.ls[j].s.lane(f), self.ls[j].o.lane(f)),
         }
     }
 
@@ -411,11 +418,9 @@ impl HandTree {
     /// base frame, from the last bias evaluation ([`Dynamics::bias`]'s `qd`): the velocity of
     /// a point `p` of the body is `v + w x p`.
     pub fn velocity(&self, i: usize) -> (Vector3<f64>, Vector3<f64>) {
-        if i < ARM {
-            (self.arm_s[i].vw, self.arm_s[i].vv)
-        } else {
-            let (f, j) = ((i - ARM) / LEVELS, (i - ARM) % LEVELS);
-            (self.ls[j].vw.lane(f), self.ls[j].vv.lane(f))
+        match finger_level(i) {
+            None => (self.arm_s[i].vw, self.arm_s[i].vv),
+            Some((f, j)) => (self.ls[j].vw.lane(f), self.ls[j].vv.lane(f)),
         }
     }
 
@@ -922,13 +927,7 @@ impl Dynamics for HandTree {
     }
 
     fn parents(&self) -> Vec<Option<usize>> {
-        (0..self.dof())
-            .map(|i| match i {
-                0 => None,
-                _ if i >= ARM && (i - ARM).is_multiple_of(LEVELS) => Some(ARM - 1),
-                _ => Some(i - 1),
-            })
-            .collect()
+        (0..self.dof()).map(parent).collect()
     }
 
     fn mass_matrix(&mut self, q: &DVector<f64>, m: &mut DMatrix<f64>) {
