@@ -6,7 +6,7 @@ use handarm_control::vllc::{
 };
 use std::hint::black_box;
 
-/// An n+1 routing on joints 2-4 plus the T5/T6 pair of joint 1 (as in tests/vllc_law.rs).
+/// An n+1 routing on joints 2-4 plus the T5/T6 pair of joint 1 (as in tests/it/vllc_law.rs).
 fn params() -> VllcParams {
     #[rustfmt::skip]
     let a = JointMap::from_row_slice(&[

@@ -2,9 +2,7 @@
 //! issue's bounds, feed-forward off gives the ramp error |v| / (gamma_A + gamma_H), a stuck
 //! arm times out with the numbers, and the summary is byte-identical for identical runs.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use handarm_mlc_master::Status;
 
 #[test]

@@ -4,11 +4,9 @@
 //! decreases monotonically; joint speed limits scale q_dot without turning it; the
 //! finger's null-space task moves the joints toward mid-range without moving the tip.
 
-mod common;
-
 use std::f64::consts::FRAC_PI_2;
 
-use common::{config, vec3};
+use crate::common::{config, vec3};
 use handarm_control::llc::{
     ArmLlc, ArmLlcConfig, ArmLlcInput, FingerLlc, FingerLlcConfig, FingerLlcInput, ToolOffset,
 };

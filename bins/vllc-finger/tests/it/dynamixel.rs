@@ -16,15 +16,12 @@ use handarm_dynamixel::BusConfig;
 use handarm_model::HandArm;
 use handarm_msgs::codes::SafeReason;
 use handarm_runtime::{ClockMode, Health, Tick, monotonic_ns};
-use handarm_testkit::{CountingAlloc, allocations_during};
+use handarm_testkit::allocations_during;
 use handarm_vllc_finger::dynamixel::DxlFinger;
 use handarm_vllc_finger::hardware::HARDWARE_INPUT;
 use handarm_vllc_finger::{
     Config, FaultKind, FingerHardware, FingerVllc, MotorCommand, guard, run_cycle,
 };
-
-#[global_allocator]
-static A: CountingAlloc = CountingAlloc;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")

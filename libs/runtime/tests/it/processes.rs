@@ -3,9 +3,7 @@
 //! Every test uses its own domain, so nextest's parallel tests never share services; every
 //! child is killed when its guard drops, so a failing test leaves nothing running.
 
-mod common;
-
-use common::{ChildGuard, Domain, domain_files};
+use crate::common::{ChildGuard, Domain, domain_files};
 use handarm_msgs::ProcessStatus;
 use handarm_msgs::codes::{ProcessState, SafeReason};
 use handarm_runtime::{InputKind, Runtime, monotonic_ns};

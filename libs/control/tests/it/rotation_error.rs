@@ -2,11 +2,9 @@
 //! vector of R R_a^T, in every branch; rho-dot (2.74), (2.76) and J_b-dot (2.88) against
 //! finite differences.
 
-mod common;
-
 use std::f64::consts::PI;
 
-use common::{axis, config, rotation, vec3};
+use crate::common::{axis, config, rotation, vec3};
 use handarm_control::errors::{
     DEFAULT_SIN_EPS, RotationBranch, rotation_error, rotation_error_rate,
 };

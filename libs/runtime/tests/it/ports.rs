@@ -1,9 +1,7 @@
 //! In-process checks of the ports, pick rules and watchdog (publisher and subscriber in one
 //! process; the process tests are in `processes.rs`).
 
-mod common;
-
-use common::{domain_files, unique_domain};
+use crate::common::{domain_files, unique_domain};
 use handarm_msgs::codes::SafeReason;
 use handarm_msgs::{ArmJointState, Header};
 use handarm_runtime::*;

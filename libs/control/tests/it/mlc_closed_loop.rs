@@ -5,9 +5,7 @@
 //! the feed-forward term a moving goal leaves the ramp error of the thesis' Figs. 5.2-5.5.
 //! Also: the goal-frame integration (4.29) keeps R orthonormal over 10^6 steps.
 
-mod common;
-
-use common::{axis, config, vec3};
+use crate::common::{axis, config, vec3};
 use handarm_control::frames::integrate_pose;
 use handarm_control::mlc::{FeedForward, GainScheduler, Mlc, MlcConfig, MlcGains, MlcInput};
 use handarm_control::pose::GraspGeometry;

@@ -1,9 +1,7 @@
 //! Object pose from fingertips: the three-point method (4.12)-(4.23) and the least-squares
 //! fit recover a random pose from exact points, and degrade gracefully with 0.1 mm noise.
 
-mod common;
-
-use common::{config, rotation, vec3};
+use crate::common::{config, rotation, vec3};
 use handarm_control::pose::{GraspGeometry, PoseMethod};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;

@@ -7,9 +7,7 @@
 //! process run the arm stopped there during carry); issue 6 moved the support to
 //! (0.33, 0.24).
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use handarm_model::HandArm;
 use nalgebra::{Isometry3, Matrix6, SVector, Translation3, UnitQuaternion, Vector3, Vector6};
 

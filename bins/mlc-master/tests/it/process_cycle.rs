@@ -4,9 +4,7 @@
 //! SAFE on a NaN input (frozen goals with zero velocity, the task does not advance), and
 //! estop-like latches through `Health`.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use handarm_mlc_master::{MlcMaster, SeqInput, Sequencer, TIP_STATE};
 use handarm_msgs::codes::{SafeReason, TaskPhase};
 use handarm_msgs::{FingertipRef, FingertipState, Header, PalmGoal, PalmState, Pose, TaskState};

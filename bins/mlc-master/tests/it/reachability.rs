@@ -3,9 +3,7 @@
 //! the finger IK is solved numerically (damped least squares on the chain's Jacobian) and
 //! the solution checked by forward kinematics.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use handarm_model::HandArm;
 use nalgebra::{Matrix3, Point3, SVector, Vector3};
 

@@ -2,9 +2,7 @@
 //! the file, the phase and the field, and an unknown phase kind fails at once naming it
 //! (also through the binary, before it joins any domain).
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use handarm_mlc_master::{MlcMasterError, Task};
 use std::path::Path;
 

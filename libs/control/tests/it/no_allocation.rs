@@ -1,9 +1,6 @@
 //! House rule "no allocation in per-cycle calls": a counting global allocator shows that
-//! one MLC step, one arm LLC step and one finger LLC step allocate nothing.
-//! (One test only in this binary, so no other test allocates concurrently.)
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+//! one MLC step, one arm LLC step and one finger LLC step allocate nothing (the
+//! allocator counts per thread, so the other tests of the binary do not count).
 
 use handarm_control::llc::{
     ArmLlc, ArmLlcConfig, ArmLlcInput, FingerLlc, FingerLlcConfig, FingerLlcInput,
@@ -14,35 +11,8 @@ use nalgebra::{
     Isometry3, Point3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector6,
 };
 
-struct Counting;
-
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-// SAFETY: forwards to the system allocator, only counting calls.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
 fn allocations_in(f: impl FnOnce()) -> usize {
-    let before = ALLOCS.load(Ordering::SeqCst);
-    f();
-    ALLOCS.load(Ordering::SeqCst) - before
+    handarm_testkit::allocations_during(f).1
 }
 
 #[test]

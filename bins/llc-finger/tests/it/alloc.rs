@@ -6,11 +6,8 @@ use handarm_llc_finger::{Config, FingerCore, FingerInputs, FingerVector, LlcFing
 use handarm_model::HandArm;
 use handarm_msgs::{FingerJointState, FingertipRef, Header};
 use handarm_runtime::{ClockMode, Health, Runtime, Tick};
-use handarm_testkit::{CountingAlloc, allocations};
+use handarm_testkit::allocations;
 use nalgebra::Vector3;
-
-#[global_allocator]
-static A: CountingAlloc = CountingAlloc;
 
 const I: usize = 0;
 

@@ -4,14 +4,11 @@
 use handarm_control::vllc::{JointVector, MotorVector};
 use handarm_model::HandArm;
 use handarm_runtime::{ClockMode, Health, Tick};
-use handarm_testkit::{CountingAlloc, allocations};
+use handarm_testkit::allocations;
 use handarm_vllc_finger::{
     Config, FingerHardware, FingerVllc, HwFault, Mode, MotorCommand, SensorReading, VllcError,
     guard, run_cycle,
 };
-
-#[global_allocator]
-static A: CountingAlloc = CountingAlloc;
 
 /// A finger that returns one fixed reading and keeps only the last command.
 struct Fixed {

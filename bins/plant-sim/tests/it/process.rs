@@ -2,11 +2,9 @@
 //! acked and byte-identical summaries, a silent participant is a fault naming it, bad
 //! scene and tick-rate mismatch fail at once.
 
-mod common;
-
 use std::time::{Duration, Instant};
 
-use common::{Domain, Participant, PlantSim, Scratch, participate, thesis_scene};
+use crate::common::{Domain, Participant, PlantSim, Scratch, participate, thesis_scene};
 use handarm_msgs::codes::{ProcessState, TaskPhase};
 use handarm_msgs::{ArmJointState, FingerSensors};
 use handarm_runtime::{InputKind, Runtime};

@@ -2,9 +2,7 @@
 //! away from singularities, stays bounded near them, and keeps |q_dot| bounded as the
 //! PUMA 260 wrist passes q5 = 0.
 
-mod common;
-
-use common::config;
+use crate::common::config;
 use handarm_control::pinv::{Damping, RegularizedPinv, Weight};
 use nalgebra::{DMatrix, SMatrix, SVector, Vector6};
 use proptest::prelude::*;

@@ -4,11 +4,8 @@
 use handarm_control::dynamic::{
     BodyDynamics, ContactForces, ContactKinematics, Dynamics, GraspForces, TwoLevelLaw,
 };
-use handarm_testkit::{CountingAlloc, allocations};
+use handarm_testkit::allocations;
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Vector3, Vector6};
-
-#[global_allocator]
-static A: CountingAlloc = CountingAlloc;
 
 #[test]
 fn dynamic_cycles_do_not_allocate() {

@@ -3,10 +3,7 @@
 use handarm_control::vllc::{
     JointMap, JointVector, MotorMap, MotorVector, PidGains, Vllc, VllcGains, VllcInput, VllcParams,
 };
-use handarm_testkit::{CountingAlloc, allocations};
-
-#[global_allocator]
-static A: CountingAlloc = CountingAlloc;
+use handarm_testkit::allocations;
 
 #[test]
 fn vllc_cycles_do_not_allocate() {

@@ -6,11 +6,8 @@ use handarm_llc_arm::{ArmCore, ArmInputs, Config, LlcArm, Safety};
 use handarm_model::HandArm;
 use handarm_msgs::{ArmJointState, Header, PalmGoal, Pose, Twist};
 use handarm_runtime::{ClockMode, Health, Runtime, Tick};
-use handarm_testkit::{CountingAlloc, allocations};
+use handarm_testkit::allocations;
 use nalgebra::Vector6;
-
-#[global_allocator]
-static A: CountingAlloc = CountingAlloc;
 
 fn q0() -> Vector6<f64> {
     Vector6::new(0.3, 0.8, -1.2, 0.5, 0.9, 0.2)

@@ -1,0 +1,8 @@
+//! The system tests, linked as one test binary: each module starts the launcher with a
+//! launch file and judges the whole process set. A new test file goes here as a module.
+
+mod bad_input;
+mod faults;
+mod hw_finger;
+mod recording;
+mod thesis_task;
