@@ -33,7 +33,7 @@ use handarm_runtime::{
 
 pub use config::{Config, Safety};
 pub use error::LlcArmError;
-pub use law::{ArmCore, ArmInputs, ArmOutputs, JOINT_STATE, PALM_GOAL, guard_position_limits};
+pub use law::{ArmCore, ArmInputs, ArmOutputs, JOINT_STATE, PALM_GOAL};
 
 /// Process name: `status/llc-arm`, lockstep participant `llc-arm`.
 pub const PROCESS_NAME: &str = "llc-arm";

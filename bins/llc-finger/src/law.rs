@@ -12,7 +12,7 @@
 use handarm_control::llc::{
     FINGER_JOINTS, FingerLlc, FingerLlcInput, FingerLlcOutput, scale_into_limits,
 };
-use handarm_model::{Chain, HandArm, JointLimit};
+use handarm_model::{Chain, HandArm, JointLimit, guard_position_limits};
 use handarm_msgs::codes::SafeReason;
 use handarm_msgs::{FingerJointState, FingertipRef};
 use handarm_runtime::Health;
@@ -186,29 +186,6 @@ impl FingerCore {
             clamped: scale < 1.0 || cuts > 0,
         }
     }
-}
-
-/// Cuts every component of `qdot` that would carry joint i past its position limit within
-/// one period `dt_s`, to reach the limit exactly; a joint already past its limit may only
-/// stay or move back (never pushed back faster than commanded). Returns how many components
-/// were cut. Cutting only shrinks components, so velocity limits stay satisfied.
-pub fn guard_position_limits<const N: usize>(
-    qdot: &mut SVector<f64, N>,
-    q: &SVector<f64, N>,
-    limits: &[JointLimit; N],
-    dt_s: f64,
-) -> usize {
-    let mut cuts = 0;
-    for i in 0..N {
-        let hi = ((limits[i].upper - q[i]) / dt_s).max(0.0);
-        let lo = ((limits[i].lower - q[i]) / dt_s).min(0.0);
-        let v = qdot[i].clamp(lo, hi);
-        if v != qdot[i] {
-            qdot[i] = v;
-            cuts += 1;
-        }
-    }
-    cuts
 }
 
 #[cfg(test)]

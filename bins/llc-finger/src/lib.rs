@@ -34,10 +34,7 @@ use handarm_runtime::{
 
 pub use config::{Config, Safety};
 pub use error::LlcFingerError;
-pub use law::{
-    FingerCore, FingerInputs, FingerOutputs, FingerVector, JOINT_STATE, TIP_REF,
-    guard_position_limits,
-};
+pub use law::{FingerCore, FingerInputs, FingerOutputs, FingerVector, JOINT_STATE, TIP_REF};
 
 /// Default cycle rate, Hz (DESIGN.md).
 pub const DEFAULT_RATE_HZ: f64 = 500.0;

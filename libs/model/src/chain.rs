@@ -62,6 +62,30 @@ impl JointLimit {
     }
 }
 
+/// The position-limit guard of the LLC processes (arm and fingers): cuts every component of
+/// `qdot` that would carry joint i past its position limit within one period `dt_s`, to
+/// reach the limit exactly; a joint already past its limit may only stay or move back
+/// (never pushed back faster than commanded). Returns how many components were cut.
+/// Cutting only shrinks components, so velocity limits stay satisfied.
+pub fn guard_position_limits<const N: usize>(
+    qdot: &mut SVector<f64, N>,
+    q: &SVector<f64, N>,
+    limits: &[JointLimit; N],
+    dt_s: f64,
+) -> usize {
+    let mut cuts = 0;
+    for i in 0..N {
+        let hi = ((limits[i].upper - q[i]) / dt_s).max(0.0);
+        let lo = ((limits[i].lower - q[i]) / dt_s).min(0.0);
+        let v = qdot[i].clamp(lo, hi);
+        if v != qdot[i] {
+            qdot[i] = v;
+            cuts += 1;
+        }
+    }
+    cuts
+}
+
 /// One standard Denavit-Hartenberg row, `A_i = Rz(theta_i) Tz(d) Tx(a) Rx(alpha)` with
 /// `theta_i = q_i`.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -25,7 +25,7 @@ pub mod puma;
 pub mod tendons;
 pub mod tree;
 
-pub use chain::{Chain, Dh, JointLimit, linear_transfer, skew, transfer};
+pub use chain::{Chain, Dh, JointLimit, guard_position_limits, linear_transfer, skew, transfer};
 pub use description::{FINGER_NAMES, HandArm, shipped_toml, shipped_urdf};
 pub use error::ModelError;
 pub use puma::puma260;
