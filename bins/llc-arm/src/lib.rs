@@ -160,19 +160,10 @@ mod tests {
     use super::*;
     use handarm_msgs::codes::SafeReason;
     use handarm_runtime::{ClockMode, Subscriber};
+    use handarm_testkit::process::unique_domain;
     use nalgebra::{Isometry3, Translation3, Vector3, Vector6};
-    use std::sync::atomic::{AtomicU32, Ordering};
 
     const MS: u64 = 1_000_000;
-
-    fn unique_domain(test: &str) -> String {
-        static N: AtomicU32 = AtomicU32::new(0);
-        format!(
-            "t{}-{}-arm{test}",
-            std::process::id(),
-            N.fetch_add(1, Ordering::Relaxed)
-        )
-    }
 
     fn tick(k: u64, t_ns: u64) -> Tick {
         Tick {
@@ -196,7 +187,7 @@ mod tests {
 
     impl Rig {
         fn new(test: &str) -> Self {
-            let rt = Runtime::new(&unique_domain(test), "test").unwrap();
+            let rt = Runtime::new(&unique_domain(&format!("arm-{test}")), "test").unwrap();
             let core = ArmCore::new(&HandArm::load_shipped().unwrap(), &Config::default()).unwrap();
             let llc = LlcArm::new(&rt, core, &Safety::default()).unwrap();
             let n = rt.names().clone();

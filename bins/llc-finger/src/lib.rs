@@ -162,20 +162,11 @@ mod tests {
     use super::*;
     use handarm_msgs::codes::SafeReason;
     use handarm_runtime::{ClockMode, Subscriber};
+    use handarm_testkit::process::unique_domain;
     use nalgebra::Vector3;
-    use std::sync::atomic::{AtomicU32, Ordering};
 
     const MS: u64 = 1_000_000;
     const I: usize = 2;
-
-    fn unique_domain(test: &str) -> String {
-        static N: AtomicU32 = AtomicU32::new(0);
-        format!(
-            "t{}-{}-fgr{test}",
-            std::process::id(),
-            N.fetch_add(1, Ordering::Relaxed)
-        )
-    }
 
     fn tick(k: u64, t_ns: u64) -> Tick {
         Tick {
@@ -198,7 +189,7 @@ mod tests {
 
     impl Rig {
         fn new(test: &str) -> Self {
-            let rt = Runtime::new(&unique_domain(test), "test").unwrap();
+            let rt = Runtime::new(&unique_domain(&format!("fgr-{test}")), "test").unwrap();
             let model = HandArm::load_shipped().unwrap();
             let core = FingerCore::new(&model, I, &Config::default()).unwrap();
             let llc = LlcFinger::new(&rt, core, &Safety::default()).unwrap();
