@@ -17,7 +17,11 @@ use handarm_control::llc::{
 use handarm_control::mlc::{Mlc, MlcConfig, MlcGains, MlcInput};
 use handarm_control::pinv::{Damping, RegularizedPinv};
 use handarm_control::pose::GraspGeometry;
-use handarm_model::{Chain, Dh, JointLimit, puma260};
+use handarm_model::puma260;
+
+#[path = "../tests/it/common/mod.rs"]
+mod common;
+use common::fixtures::finger;
 use nalgebra::{
     Isometry3, Point3, Rotation3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector6,
 };
@@ -56,40 +60,6 @@ fn mlc_input<const H: usize>(sigma: &[Vector3<f64>; H]) -> MlcInput<H> {
         gains: MlcGains::default(),
         dt: 0.01,
     }
-}
-
-fn finger() -> Chain<4> {
-    let lim = |lower: f64, upper: f64| JointLimit {
-        lower,
-        upper,
-        velocity: 3.0,
-        effort: 1.0,
-    };
-    Chain::from_dh(
-        [
-            Dh {
-                a: 0.01,
-                alpha: std::f64::consts::FRAC_PI_2,
-                d: 0.0,
-            },
-            Dh {
-                a: 0.045,
-                alpha: 0.0,
-                d: 0.0,
-            },
-            Dh {
-                a: 0.03,
-                alpha: 0.0,
-                d: 0.0,
-            },
-            Dh {
-                a: 0.02,
-                alpha: 0.0,
-                d: 0.0,
-            },
-        ],
-        [lim(-0.5, 0.5), lim(-0.2, 1.5), lim(0.0, 1.6), lim(0.0, 1.4)],
-    )
 }
 
 fn bench_mlc<M: Measurement + 'static>(c: &mut Criterion<M>, tag: &str) {

@@ -4,13 +4,12 @@
 //! decreases monotonically; joint speed limits scale q_dot without turning it; the
 //! finger's null-space task moves the joints toward mid-range without moving the tip.
 
-use std::f64::consts::FRAC_PI_2;
-
+use crate::common::fixtures::finger;
 use crate::common::{config, vec3};
 use handarm_control::llc::{
     ArmLlc, ArmLlcConfig, ArmLlcInput, FingerLlc, FingerLlcConfig, FingerLlcInput, ToolOffset,
 };
-use handarm_model::{Chain, Dh, JointLimit, puma260};
+use handarm_model::{Chain, puma260};
 use nalgebra::{SVector, Vector3, Vector6};
 use proptest::prelude::*;
 
@@ -77,41 +76,6 @@ fn assert_monotone(v: &[f64]) -> Result<(), TestCaseError> {
         );
     }
     Ok(())
-}
-
-/// A DIST-Hand-like finger: joint 1 orthogonal to the palm, joints 2-4 parallel.
-fn finger() -> Chain<4> {
-    let lim = |lower: f64, upper: f64| JointLimit {
-        lower,
-        upper,
-        velocity: 3.0,
-        effort: 1.0,
-    };
-    Chain::from_dh(
-        [
-            Dh {
-                a: 0.01,
-                alpha: FRAC_PI_2,
-                d: 0.0,
-            },
-            Dh {
-                a: 0.045,
-                alpha: 0.0,
-                d: 0.0,
-            },
-            Dh {
-                a: 0.03,
-                alpha: 0.0,
-                d: 0.0,
-            },
-            Dh {
-                a: 0.02,
-                alpha: 0.0,
-                d: 0.0,
-            },
-        ],
-        [lim(-0.5, 0.5), lim(-0.2, 1.5), lim(0.0, 1.6), lim(0.0, 1.4)],
-    )
 }
 
 fn finger_llc(chain: &Chain<4>) -> FingerLlc {

@@ -1,5 +1,8 @@
-//! Helpers shared by the control-law property tests (seeded proptest, random rotations).
+//! Helpers shared by the control-law tests (seeded proptest, random rotations, and the
+//! [`fixtures`] the benches share).
 #![allow(dead_code)]
+
+pub(crate) mod fixtures;
 
 use nalgebra::{Rotation3, Unit, Vector3};
 use proptest::prelude::*;
