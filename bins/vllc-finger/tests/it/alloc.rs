@@ -5,41 +5,9 @@ use handarm_control::vllc::{JointVector, MotorVector};
 use handarm_model::HandArm;
 use handarm_runtime::{ClockMode, Health, Tick};
 use handarm_testkit::allocations;
-use handarm_vllc_finger::{
-    Config, FingerHardware, FingerVllc, HwFault, Mode, MotorCommand, SensorReading, VllcError,
-    guard, run_cycle,
-};
 
-/// A finger that returns one fixed reading and keeps only the last command.
-struct Fixed {
-    reading: Option<SensorReading>,
-    last: MotorCommand,
-}
-
-impl FingerHardware for Fixed {
-    fn backend(&self) -> &'static str {
-        "fixed"
-    }
-    fn has_joint_sensors(&self) -> bool {
-        true
-    }
-    fn enable(&mut self, _: u64) -> Result<(), VllcError> {
-        Ok(())
-    }
-    fn disable(&mut self, _: u64) -> Result<(), VllcError> {
-        Ok(())
-    }
-    fn read(&mut self, _: &Tick, _: &mut Health) -> Result<Option<SensorReading>, VllcError> {
-        Ok(self.reading)
-    }
-    fn write(&mut self, _: &Tick, c: &MotorCommand, _: &mut Health) -> Result<(), VllcError> {
-        self.last = *c;
-        Ok(())
-    }
-    fn fault(&self) -> Option<HwFault> {
-        None
-    }
-}
+use crate::common::Probe;
+use handarm_vllc_finger::{Config, FingerVllc, Mode, SensorReading, guard, run_cycle};
 
 #[test]
 fn cycles_do_not_allocate_in_any_mode() {
@@ -54,9 +22,9 @@ fn cycles_do_not_allocate_in_any_mode() {
         motor_velocities: MotorVector::new(0.1, -0.2, 0.0, 0.3, 0.1),
     };
     let mut hw = guard(
-        Fixed {
+        Probe {
             reading: Some(reading),
-            last: MotorCommand::zero(),
+            last: None,
         },
         &model,
         2,

@@ -5,42 +5,11 @@
 use handarm_control::vllc::{JointVector, MOTORS, MotorVector};
 use handarm_model::HandArm;
 use handarm_runtime::{ClockMode, Health, Tick};
-use handarm_vllc_finger::{
-    Config, FingerHardware, HwFault, MotorCommand, SensorReading, VllcError, guard,
-};
+use handarm_vllc_finger::{Config, FingerHardware, MotorCommand, SensorReading, guard};
 use proptest::prelude::*;
+
+use crate::common::Probe;
 use proptest::test_runner::{Config as PtConfig, RngAlgorithm, TestRng, TestRunner};
-
-#[derive(Default)]
-struct Probe {
-    reading: Option<SensorReading>,
-    last: Option<MotorCommand>,
-}
-
-impl FingerHardware for Probe {
-    fn backend(&self) -> &'static str {
-        "probe"
-    }
-    fn has_joint_sensors(&self) -> bool {
-        true
-    }
-    fn enable(&mut self, _: u64) -> Result<(), VllcError> {
-        Ok(())
-    }
-    fn disable(&mut self, _: u64) -> Result<(), VllcError> {
-        Ok(())
-    }
-    fn read(&mut self, _: &Tick, _: &mut Health) -> Result<Option<SensorReading>, VllcError> {
-        Ok(self.reading)
-    }
-    fn write(&mut self, _: &Tick, c: &MotorCommand, _: &mut Health) -> Result<(), VllcError> {
-        self.last = Some(*c);
-        Ok(())
-    }
-    fn fault(&self) -> Option<HwFault> {
-        None
-    }
-}
 
 const TICK: Tick = Tick {
     k: 0,

@@ -8,6 +8,8 @@
 #[global_allocator]
 static A: handarm_testkit::CountingAlloc = handarm_testkit::CountingAlloc;
 
+mod common;
+
 mod alloc;
 mod configs;
 mod dynamixel;
