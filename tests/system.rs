@@ -1,8 +1,10 @@
 //! The system tests, linked as one test binary: each module starts the launcher with a
-//! launch file and judges the whole process set. A new test file goes here as a module.
+//! launch file and judges the whole process set (`layout` only checks that every test file
+//! of the workspace is compiled). A new test file goes here as a module.
 
 mod bad_input;
 mod faults;
 mod hw_finger;
+mod layout;
 mod recording;
 mod thesis_task;
