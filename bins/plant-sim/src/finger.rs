@@ -239,13 +239,12 @@ pub struct DriveLanes {
 }
 
 impl DriveLanes {
-    /// The lanes of four drives; `None` when they need different motor substeps.
-    pub fn new(drives: &[FingerDrive; LANES]) -> Option<Self> {
-        if drives.iter().any(|d| d.substeps != drives[0].substeps) {
-            return None;
-        }
+    /// The lanes of four drives. They share one motor substep count, the largest any of
+    /// them needs ([`FingerDrive::motor_substeps`]): more substeps than a drive needs only
+    /// refine its implicit motor step.
+    pub fn new(drives: &[FingerDrive; LANES]) -> Self {
         let lane = |f: &dyn Fn(&FingerDrive) -> f64| F4::from_fn(|l| f(&drives[l]));
-        Some(Self {
+        Self {
             a: std::array::from_fn(|r| std::array::from_fn(|c| lane(&|d| d.tendons.a[(r, c)]))),
             b: std::array::from_fn(|r| std::array::from_fn(|c| lane(&|d| d.tendons.b[(r, c)]))),
             k: std::array::from_fn(|r| lane(&|d| d.tendons.stiffness[r])),
@@ -256,9 +255,9 @@ impl DriveLanes {
             inv_v: lane(&|d| 1.0 / d.motor.coulomb_velocity),
             c_over_v: lane(&|d| d.motor.coulomb / d.motor.coulomb_velocity),
             back: lane(&|d| d.motor.stall_torque / d.motor.no_load_speed + d.motor.viscous),
-            substeps: drives[0].substeps,
+            substeps: drives.iter().map(|d| d.substeps).max().unwrap_or(1),
             wide: wide_lanes_available(),
-        })
+        }
     }
 
     /// Uses the 256-bit lane code if `wide` and the CPU has it (the default).
@@ -401,6 +400,23 @@ pub(crate) mod tests {
     use super::*;
 
     #[test]
+    fn drive_lanes_take_the_finest_substeps_of_the_four_drives() {
+        let drives: [FingerDrive; 4] = std::array::from_fn(|i| {
+            let mut t = tendons();
+            if i == 2 {
+                t.stiffness *= 1e4; // a much stiffer finger needs finer motor substeps
+            }
+            FingerDrive::new(t, MotorParams::hs81mg(), &Vector4::zeros(), 1e-3)
+        });
+        let most = drives.iter().map(|d| d.substeps).max().unwrap();
+        assert!(
+            most > drives[0].substeps,
+            "the stiff finger needs more substeps"
+        );
+        assert_eq!(DriveLanes::new(&drives).substeps, most);
+    }
+
+    #[test]
     fn drive_lanes_agree_with_the_drives_in_both_widths() {
         let mut rng = crate::noise::SplitMix64::new(21);
         for wide in [false, true] {
@@ -411,7 +427,11 @@ pub(crate) mod tests {
                 FingerDrive::new(t, MotorParams::hs81mg(), &q0, 1e-4)
             });
             let mut lanes = scalar.clone();
-            let mut dl = DriveLanes::new(&lanes).expect("same substeps");
+            assert!(
+                scalar.iter().all(|d| d.substeps == scalar[0].substeps),
+                "the comparison needs drives of one substep count"
+            );
+            let mut dl = DriveLanes::new(&lanes);
             dl.set_wide(wide);
             let mut q = [0.0; 16];
             let mut slack = 0;

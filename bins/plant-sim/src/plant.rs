@@ -175,8 +175,8 @@ pub struct Plant {
     zeros: DVector<f64>,
     tau: DVector<f64>,
     drives: [FingerDrive; 4],
-    /// the four drives in lanes (`None`: they need different motor substeps)
-    drive_lanes: Option<DriveLanes>,
+    /// the four drives in lanes (their state stays in `drives`)
+    drive_lanes: DriveLanes,
     object: RigidBox,
     ground: Ground,
     tips: [TipContact; 4],
@@ -528,22 +528,11 @@ impl Plant {
         self.tau.fill(0.0);
         self.tau.as_mut_slice()[..6].copy_from_slice(&self.servo.torque);
         // 2. tendons
-        if let Some(lanes) = &self.drive_lanes {
-            lanes.joint_torques(
-                &mut self.drives,
-                &self.joints.q.as_slice()[6..],
-                &mut self.tau.as_mut_slice()[6..],
-            );
-        } else {
-            for i in 0..4 {
-                let q =
-                    Vector4::from_column_slice(&self.joints.q.as_slice()[6 + 4 * i..10 + 4 * i]);
-                let t = self.drives[i].joint_torques(&q);
-                for j in 0..4 {
-                    self.tau[6 + 4 * i + j] += t[j];
-                }
-            }
-        }
+        self.drive_lanes.joint_torques(
+            &mut self.drives,
+            &self.joints.q.as_slice()[6..],
+            &mut self.tau.as_mut_slice()[6..],
+        );
         // 3.-4. fingertips, from the tree's poses and body velocities at this state (those
         // of `prepare_step`)
         let rb: Matrix3<f64> = *self.base.rotation.to_rotation_matrix().matrix();
@@ -572,20 +561,12 @@ impl Plant {
         // 5. box on table and support
         self.ground.apply_contacts(&mut self.object);
         // 6. motors, against the tendon forces of the current state
-        if let Some(lanes) = &self.drive_lanes {
-            lanes.step_motors(
-                &mut self.drives,
-                &inputs.motor_cmd,
-                &self.joints.q.as_slice()[6..],
-                dt,
-            );
-        } else {
-            for i in 0..4 {
-                let q =
-                    Vector4::from_column_slice(&self.joints.q.as_slice()[6 + 4 * i..10 + 4 * i]);
-                self.drives[i].step_motors(&inputs.motor_cmd[i], &q, dt);
-            }
-        }
+        self.drive_lanes.step_motors(
+            &mut self.drives,
+            &inputs.motor_cmd,
+            &self.joints.q.as_slice()[6..],
+            dt,
+        );
         // 7. tree and box
         self.joints
             .integrate(&self.dynamics, self.tau.as_slice(), dt);
