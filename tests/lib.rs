@@ -79,22 +79,16 @@ impl Scratch {
         self.dir.join("run")
     }
 
-    /// Names of files of this domain still in /dev/shm.
+    /// Files of this domain still in /dev/shm or under /tmp/iceoryx2
+    /// ([`handarm_runtime::domain_files`]).
     pub fn shm_leftovers(&self) -> Vec<String> {
-        std::fs::read_dir("/dev/shm")
-            .map(|rd| {
-                rd.filter_map(|e| e.ok())
-                    .map(|e| e.file_name().to_string_lossy().into_owned())
-                    .filter(|n| n.contains(&format!("hdm.{}.", self.domain)))
-                    .collect()
-            })
-            .unwrap_or_default()
+        handarm_runtime::domain_files(&self.domain)
     }
 
-    /// Fails the test naming every file of this domain still in /dev/shm.
+    /// Fails the test naming every file of this domain still in /dev/shm or /tmp/iceoryx2.
     pub fn assert_no_shm_leftovers(&self) {
         let left = self.shm_leftovers();
-        assert!(left.is_empty(), "left in /dev/shm: {left:?}");
+        assert!(left.is_empty(), "left behind: {left:?}");
     }
 
     /// The launcher's command for `launch_file` (relative to the workspace root).

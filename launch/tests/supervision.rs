@@ -228,14 +228,8 @@ fn a_run_leaves_nothing_in_dev_shm() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let tag = domain(&d.0);
-    let left: Vec<String> = std::fs::read_dir("/dev/shm")
-        .unwrap()
-        .filter_map(|e| e.ok())
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n.contains(&tag))
-        .collect();
-    assert!(left.is_empty(), "left in /dev/shm: {left:?}");
+    let left = handarm_runtime::domain_files(&domain(&d.0));
+    assert!(left.is_empty(), "left behind: {left:?}");
     // The launcher wrote the summary files even though no process wrote its part.
     let summary = std::fs::read_to_string(d.0.join("run/summary.json")).unwrap();
     assert!(summary.contains("\"outcome\": \"completed\""), "{summary}");

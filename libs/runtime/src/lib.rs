@@ -54,7 +54,7 @@ pub use lockstep::{LockstepMaster, LockstepParticipant};
 pub use logging::init_tracing;
 pub use node::{
     Cleanup, HISTORY, MAX_NODES, MAX_PUBLISHERS, MAX_SUBSCRIBERS, Runtime, SUBSCRIBER_BUFFER,
-    clean_domain, domain_config, remove_dead_nodes, shm_prefix,
+    clean_domain, domain_config, domain_files, remove_dead_nodes, shm_prefix,
 };
 pub use ports::{InputKind, Publisher, Subscriber};
 pub use process::{Process, RunSummary, STATS_WINDOW, STATUS_PERIOD_NS};

@@ -13,6 +13,7 @@ use crate::tap::{TAP_BUFFER, Tap};
 use handarm_msgs::{ServiceNames, Stamped};
 use iceoryx2::prelude::*;
 use std::fmt::Debug;
+use std::path::PathBuf;
 
 /// The iceoryx2 service flavour used everywhere: inter-process, single-threaded ports.
 pub(crate) type Ipc = ipc::Service;
@@ -34,6 +35,30 @@ pub const MAX_NODES: usize = 40;
 /// The iceoryx2 config prefix of `domain`: `hdm.<domain>.`.
 pub fn shm_prefix(domain: &str) -> String {
     format!("hdm.{domain}.")
+}
+
+/// Every file of `domain` in `/dev/shm` and under `/tmp/iceoryx2` (iceoryx2's node and
+/// service records, the lockstep board), sorted: what a run may leave behind, for the tests
+/// that check it leaves nothing. Not for a cycle: it walks directories.
+pub fn domain_files(domain: &str) -> Vec<String> {
+    let prefix = shm_prefix(domain);
+    let mut out = Vec::new();
+    let mut stack = vec![PathBuf::from("/dev/shm"), PathBuf::from("/tmp/iceoryx2")];
+    while let Some(dir) = stack.pop() {
+        let Ok(rd) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if e.file_name().to_string_lossy().contains(&prefix) {
+                out.push(p.display().to_string());
+            }
+        }
+    }
+    out.sort();
+    out
 }
 
 /// How many dead nodes the start-up cleanup removed, and how many it could not.

@@ -15,29 +15,7 @@ pub fn unique_domain(test: &str) -> String {
     )
 }
 
-/// Files of `domain` in /dev/shm and /tmp/iceoryx2 (what a run may leave behind).
-pub fn domain_files(domain: &str) -> Vec<String> {
-    let prefix = handarm_runtime::shm_prefix(domain);
-    let mut out = Vec::new();
-    let mut stack = vec![
-        std::path::PathBuf::from("/dev/shm"),
-        std::path::PathBuf::from("/tmp/iceoryx2"),
-    ];
-    while let Some(dir) = stack.pop() {
-        let Ok(rd) = std::fs::read_dir(&dir) else {
-            continue;
-        };
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if e.file_name().to_string_lossy().starts_with(&prefix) {
-                out.push(p.display().to_string());
-            }
-        }
-    }
-    out
-}
+pub use handarm_runtime::domain_files;
 
 /// A child process, SIGKILLed and reaped when dropped so a failing test leaves nothing
 /// running.
