@@ -67,16 +67,10 @@ fn with_participant(round: usize, spin_us: u64, part_spin_us: u64, pin: bool) ->
     let domain = Domain::new(&format!("rtf{round}-{spin_us}-{part_spin_us}"));
     let dur = SIM_S.to_string();
     let spin = spin_us.to_string();
-    let mut sim = PlantSim::spawn(
+    let mut sim = PlantSim::lockstep(
         &domain.0,
-        &thesis_scene(),
+        1,
         &[
-            "--clock",
-            "lockstep",
-            "--tick-rate",
-            "1000",
-            "--participants",
-            "1",
             "--duration",
             &dur,
             "--log-format",
@@ -108,22 +102,7 @@ fn with_participant(round: usize, spin_us: u64, part_spin_us: u64, pin: bool) ->
 fn alone() -> f64 {
     let domain = Domain::new("rtf-alone");
     let dur = SIM_S.to_string();
-    let mut sim = PlantSim::spawn(
-        &domain.0,
-        &thesis_scene(),
-        &[
-            "--clock",
-            "lockstep",
-            "--tick-rate",
-            "1000",
-            "--participants",
-            "0",
-            "--duration",
-            &dur,
-            "--log-format",
-            "json",
-        ],
-    );
+    let mut sim = PlantSim::lockstep(&domain.0, 0, &["--duration", &dur, "--log-format", "json"]);
     let (status, log) = sim.wait(Duration::from_secs(60));
     assert!(status.success(), "{log}");
     plant_log_rtf(&log)

@@ -85,20 +85,7 @@ fn lockstep_run(tag: &str, ticks: u64) -> (String, Vec<u64>) {
     let domain = Domain::new(tag);
     let dir = Scratch::new(&domain);
     let run_dir = dir.0.display().to_string();
-    let mut sim = PlantSim::spawn(
-        &domain.0,
-        &thesis_scene(),
-        &[
-            "--clock",
-            "lockstep",
-            "--tick-rate",
-            "1000",
-            "--participants",
-            "1",
-            "--run-dir",
-            &run_dir,
-        ],
-    );
+    let mut sim = PlantSim::lockstep(&domain.0, 1, &["--run-dir", &run_dir]);
     let seen = participate(
         &domain.0,
         "test-ctl",
@@ -139,20 +126,7 @@ fn lockstep_advances_exactly_the_acked_ticks_and_repeats_byte_for_byte() {
 #[test]
 fn a_participant_that_stops_acking_is_a_fault_naming_it() {
     let domain = Domain::new("stuck");
-    let mut sim = PlantSim::spawn(
-        &domain.0,
-        &thesis_scene(),
-        &[
-            "--clock",
-            "lockstep",
-            "--tick-rate",
-            "1000",
-            "--participants",
-            "1",
-            "--lockstep-timeout-ms",
-            "300",
-        ],
-    );
+    let mut sim = PlantSim::lockstep(&domain.0, 1, &["--lockstep-timeout-ms", "300"]);
     let d = domain.0.clone();
     let part = std::thread::spawn(move || {
         participate(
@@ -297,30 +271,16 @@ fn a_tick_rate_mismatch_fails_at_once_naming_both() {
     assert!(started.elapsed() < Duration::from_secs(3));
 }
 
-fn lockstep_args(run_dir: &str) -> Vec<String> {
-    [
-        "--clock",
-        "lockstep",
-        "--tick-rate",
-        "1000",
-        "--participants",
-        "1",
-        "--run-dir",
-        run_dir,
-        "--log-format",
-        "json",
-    ]
-    .map(String::from)
-    .to_vec()
-}
-
 #[test]
 fn a_nan_arm_command_is_not_applied_and_is_counted() {
     let domain = Domain::new("nan");
     let dir = Scratch::new(&domain);
-    let args = lockstep_args(&dir.0.display().to_string());
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    let mut sim = PlantSim::spawn(&domain.0, &thesis_scene(), &args);
+    let run_dir = dir.0.display().to_string();
+    let mut sim = PlantSim::lockstep(
+        &domain.0,
+        1,
+        &["--run-dir", &run_dir, "--log-format", "json"],
+    );
     let seen = participate(
         &domain.0,
         "nan-ctl",
@@ -346,9 +306,12 @@ fn a_nan_arm_command_is_not_applied_and_is_counted() {
 fn task_done_freezes_the_simulation_until_sigterm() {
     let domain = Domain::new("done");
     let dir = Scratch::new(&domain);
-    let args = lockstep_args(&dir.0.display().to_string());
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    let mut sim = PlantSim::spawn(&domain.0, &thesis_scene(), &args);
+    let run_dir = dir.0.display().to_string();
+    let mut sim = PlantSim::lockstep(
+        &domain.0,
+        1,
+        &["--run-dir", &run_dir, "--log-format", "json"],
+    );
     let seen = participate(
         &domain.0,
         "mlc-ctl",
@@ -380,10 +343,12 @@ fn task_done_freezes_the_simulation_until_sigterm() {
 fn task_failed_freezes_the_clock_while_another_participant_waits() {
     let domain = Domain::new("failed");
     let dir = Scratch::new(&domain);
-    let mut args = lockstep_args(&dir.0.display().to_string());
-    args[5] = "2".into(); // --participants 2
-    let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    let mut sim = PlantSim::spawn(&domain.0, &thesis_scene(), &args);
+    let run_dir = dir.0.display().to_string();
+    let mut sim = PlantSim::lockstep(
+        &domain.0,
+        2,
+        &["--run-dir", &run_dir, "--log-format", "json"],
+    );
     let d = domain.0.clone();
     // a controller that would go on acking for ever, and an MLC that fails at tick 100
     // and leaves (as mlc-master does on a phase timeout)

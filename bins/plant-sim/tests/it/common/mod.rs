@@ -89,6 +89,22 @@ impl PlantSim {
         }
     }
 
+    /// Spawns plant-sim on the thesis scene as the lockstep clock master at 1 kHz ticks
+    /// for `participants` participants, with `args` after those.
+    pub fn lockstep(domain: &str, participants: usize, args: &[&str]) -> Self {
+        let n = participants.to_string();
+        let mut all = vec![
+            "--clock",
+            "lockstep",
+            "--tick-rate",
+            "1000",
+            "--participants",
+        ];
+        all.push(&n);
+        all.extend_from_slice(args);
+        Self::spawn(domain, &thesis_scene(), &all)
+    }
+
     /// Waits for the exit (panics after `timeout`); returns the status and the whole stderr.
     pub fn wait(&mut self, timeout: Duration) -> (ExitStatus, String) {
         let deadline = Instant::now() + timeout;
