@@ -26,7 +26,8 @@
     and moved here into the URDF link frames.  Two CHOICES: the source gives no mass for link 1
     (it only turns about the fixed axis 1, so only its inertia about that axis, 0.35 kg m^2 x s^5,
     matters): a nominal 1 kg x s^3 at its origin, with the two other principal moments set to half
-    the axial one so the tensor is physical; and the offset of the link-2 centre of mass along
+    the axial one, rounded up in the last digit so that I_xx + I_zz >= I_yy holds exactly
+    (URDF consumers that check it exactly refuse a tensor short by round-off); and the offset of the link-2 centre of mass along
     joint axis 2 is mirrored (z -> -z) because this model's shoulder offsets d2, d3 are negative;
     and link 3's published moments (0.066, 0.086, 0.0125) break the triangle inequality
     I_xx + I_zz >= I_yy that every real body obeys, so I_zz is raised to 0.0205.
@@ -61,7 +62,7 @@
     <inertial>
       <origin xyz="0.0 0.0 0.3302" rpy="1.570796326795 0.0 0.0"/>
       <mass value="0.103823"/>
-      <inertia ixx="0.004013537622" ixy="0" ixz="0" iyy="0.008027075245" iyz="0" izz="0.004013537622"/>
+      <inertia ixx="0.004013537623" ixy="0" ixz="0" iyy="0.008027075245" iyz="0" izz="0.004013537623"/>
     </inertial>
   </link>
   <link name="arm_link2">

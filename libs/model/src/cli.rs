@@ -63,13 +63,13 @@ struct Eval {
     #[arg(long)]
     chain: String,
     /// joint angles, rad, comma separated (default: zeros)
-    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     q: Vec<f64>,
     /// gravity in the arm base frame, m/s^2
     #[arg(
         long,
         value_delimiter = ',',
-        allow_negative_numbers = true,
+        allow_hyphen_values = true,
         default_value = "0,0,-9.81"
     )]
     gravity: Vec<f64>,

@@ -323,6 +323,14 @@ fn inertia_of(l: &urdf_rs::Link) -> RigidInertia {
     }
 }
 
+/// Relative tolerance of the inertia checks, in units of the link's largest principal moment:
+/// the round-off of a rotated tensor's eigenvalues, far below any physical difference. Other
+/// URDF consumers check the triangle inequality exactly, so a shipped file keeps a margin.
+pub const INERTIA_TOLERANCE: f64 = 1e-12;
+
+/// A link's mass is finite and not negative; a link with mass has a symmetric positive
+/// definite inertia whose principal moments obey the triangle inequality (a + b >= c for
+/// every ordering: no real body breaks it), within [`INERTIA_TOLERANCE`].
 fn validate_inertial(file: &str, l: &urdf_rs::Link) -> Result<(), ModelError> {
     let bad = |reason: String| ModelError::BadInertia {
         file: file.to_owned(),
@@ -331,23 +339,50 @@ fn validate_inertial(file: &str, l: &urdf_rs::Link) -> Result<(), ModelError> {
     };
     let m = l.inertial.mass.value;
     if !(m.is_finite() && m >= 0.0) {
-        return Err(bad(format!("mass {m} is not >= 0")));
+        return Err(bad(format!("mass {m} kg: allowed is a finite mass >= 0")));
     }
-    let ri = inertia_of(l);
-    if ri.inertia.iter().any(|x| !x.is_finite()) {
-        return Err(bad("non-finite inertia".into()));
-    }
-    let ev = ri.inertia.symmetric_eigenvalues();
-    let scale = ev.abs().max().max(1e-30);
-    if ev.min() < -1e-9 * scale {
+    let i = &l.inertial.inertia;
+    let parts = [
+        ("ixx", i.ixx),
+        ("ixy", i.ixy),
+        ("ixz", i.ixz),
+        ("iyy", i.iyy),
+        ("iyz", i.iyz),
+        ("izz", i.izz),
+    ];
+    if let Some((name, v)) = parts.iter().find(|(_, v)| !v.is_finite()) {
         return Err(bad(format!(
-            "inertia not positive semidefinite (eigenvalue {:.3e})",
-            ev.min()
+            "inertia {name} = {v}: allowed is a finite value"
         )));
     }
+    let ri = inertia_of(l);
+    let mut ev: Vec<f64> = ri.inertia.symmetric_eigenvalues().iter().copied().collect();
+    ev.sort_by(f64::total_cmp);
     let (a, b, c) = (ev[0], ev[1], ev[2]);
-    if a + b < c - 1e-9 * scale || a + c < b - 1e-9 * scale || b + c < a - 1e-9 * scale {
-        return Err(bad("principal moments break the triangle inequality".into()));
+    let tol = INERTIA_TOLERANCE * c.abs().max(f64::MIN_POSITIVE);
+    if m == 0.0 {
+        // a massless frame link: no inertia of its own beyond round-off
+        if a < -tol {
+            return Err(bad(format!(
+                "principal moment {a:.6e} kg m^2 < 0: allowed is a positive semidefinite \
+                 inertia (tolerance {INERTIA_TOLERANCE:e} x the largest moment)"
+            )));
+        }
+        return Ok(());
+    }
+    if a <= tol {
+        return Err(bad(format!(
+            "principal moments ({a:.6e}, {b:.6e}, {c:.6e}) kg m^2 of a {m} kg link: allowed is a \
+             positive definite inertia, every moment > {INERTIA_TOLERANCE:e} x the largest"
+        )));
+    }
+    if a + b < c - tol {
+        return Err(bad(format!(
+            "principal moments ({a:.12e}, {b:.12e}, {c:.12e}) kg m^2 break the triangle \
+             inequality: {a:.12e} + {b:.12e} = {:.12e} < {c:.12e} (allowed shortfall \
+             {INERTIA_TOLERANCE:e} x the largest moment)",
+            a + b
+        )));
     }
     Ok(())
 }
@@ -475,12 +510,8 @@ fn tree(g: &Graph<'_>, desc: &TomlFile) -> Result<Tree, ModelError> {
     for p in &finger_paths {
         order.extend(p.iter().copied().filter(revolute));
     }
-    let mut body_of: HashMap<usize, usize> = HashMap::new();
-    for (b, &j) in order.iter().enumerate() {
-        body_of.insert(j, b);
-    }
     for (j, joint) in g.robot.joints.iter().enumerate() {
-        if joint.joint_type == urdf_rs::JointType::Revolute && !body_of.contains_key(&j) {
+        if joint.joint_type == urdf_rs::JointType::Revolute && !order.contains(&j) {
             return Err(ModelError::BadValue {
                 file: g.file.to_owned(),
                 element: format!("joint `{}`", joint.name),
@@ -488,10 +519,23 @@ fn tree(g: &Graph<'_>, desc: &TomlFile) -> Result<Tree, ModelError> {
             });
         }
     }
-    // parent body and origin in the parent body's frame (the arm base frame for the first)
-    let base_in_root = g.owner(&ch.arm_base).1;
+    welded_tree(g, &order, &ch.arm_base)
+}
+
+/// The tree of the revolute joints `order` (URDF joint indices, every parent before its
+/// children), with its base frame at link `base`: each body's origin is the pose of its joint
+/// frame in the parent body's frame (through any fixed joints between them), and every link is
+/// welded, mass properties moved by its full fixed-joint pose (rotation and translation), to
+/// the body of the nearest revolute joint above it.
+fn welded_tree(g: &Graph<'_>, order: &[usize], base: &str) -> Result<Tree, ModelError> {
+    let mut body_of: HashMap<usize, usize> = HashMap::new();
+    for (b, &j) in order.iter().enumerate() {
+        body_of.insert(j, b);
+    }
+    // parent body and origin in the parent body's frame (the base frame for the first)
+    let base_in_root = g.owner(base).1;
     let mut bodies = Vec::with_capacity(order.len());
-    for &j in &order {
+    for &j in order {
         let joint = &g.robot.joints[j];
         let (parent_joint, above) = g.owner(&joint.parent.link);
         let above = match parent_joint {
@@ -523,4 +567,79 @@ fn tree(g: &Graph<'_>, desc: &TomlFile) -> Result<Tree, ModelError> {
         }
     }
     Ok(Tree::new(bodies))
+}
+
+impl Tree {
+    /// The dynamics tree of any URDF of revolute and fixed joints: one body per revolute
+    /// joint, breadth-first from the root link (the one link that is no joint's child), which
+    /// is the base frame; links behind fixed joints are welded to the body above them.
+    /// The URDF is validated as by [`HandArm::load`].
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use handarm_model::{Tree, shipped_urdf};
+    /// use nalgebra::{DVector, Vector3};
+    ///
+    /// let tree = Tree::load(&shipped_urdf()).unwrap();
+    /// assert_eq!(tree.dof(), 22);
+    /// let mut ws = tree.workspace();
+    /// let mut tau = DVector::zeros(tree.dof());
+    /// let q = DVector::zeros(tree.dof());
+    /// tree.gravity_torques(&q, &Vector3::new(0.0, 0.0, -9.81), &mut ws, &mut tau);
+    /// // the first joint's axis is vertical: gravity has no torque about it
+    /// assert!(tau[0].abs() < 1e-12);
+    /// ```
+    pub fn load(urdf: &Path) -> Result<Tree, ModelError> {
+        let text = std::fs::read_to_string(urdf).map_err(|source| ModelError::Io {
+            file: urdf.to_owned(),
+            source,
+        })?;
+        let robot = urdf_rs::read_from_string(&text).map_err(|source| ModelError::UrdfParse {
+            file: urdf.to_owned(),
+            source,
+        })?;
+        let file = urdf.display().to_string();
+        let g = Graph::new(&robot, &file)?;
+        let roots: Vec<&str> = robot
+            .links
+            .iter()
+            .map(|l| l.name.as_str())
+            .filter(|l| !g.parent_joint.contains_key(l))
+            .collect();
+        let [root] = roots[..] else {
+            return Err(ModelError::BadValue {
+                file,
+                element: "links".into(),
+                reason: format!(
+                    "{} root links ({}), expected exactly one",
+                    roots.len(),
+                    roots.join(", ")
+                ),
+            });
+        };
+        let mut order = Vec::new();
+        let mut queue = std::collections::VecDeque::from([root]);
+        while let Some(link) = queue.pop_front() {
+            for (j, joint) in robot.joints.iter().enumerate() {
+                if joint.parent.link == link {
+                    if joint.joint_type == urdf_rs::JointType::Revolute {
+                        order.push(j);
+                    }
+                    queue.push_back(joint.child.link.as_str());
+                }
+            }
+        }
+        if let Some(joint) = robot.joints.iter().enumerate().find_map(|(j, joint)| {
+            (joint.joint_type == urdf_rs::JointType::Revolute && !order.contains(&j))
+                .then_some(joint)
+        }) {
+            return Err(ModelError::BadValue {
+                file,
+                element: format!("joint `{}`", joint.name),
+                reason: format!("not reachable from the root link `{root}` (a joint loop)"),
+            });
+        }
+        welded_tree(&g, &order, root)
+    }
 }

@@ -31,12 +31,37 @@ impl RigidInertia {
         }
     }
 
-    /// The same body seen from a frame in which its frame sits at `pose`.
+    /// The same body seen from a frame in which its frame sits at `pose`: the centre of mass
+    /// is a point (rotated and translated), the inertia about it a tensor (rotated only).
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use handarm_model::RigidInertia;
+    /// use nalgebra::{Isometry3, Matrix3, Vector3};
+    ///
+    /// // a 0.4 kg body 1 cm along its own x, in a frame 0.14 m out along z and turned
+    /// // a quarter turn about z
+    /// let body = RigidInertia {
+    ///     mass: 0.4,
+    ///     com: Vector3::new(0.01, 0.0, 0.0),
+    ///     inertia: Matrix3::from_diagonal(&Vector3::new(1e-4, 2e-4, 3e-4)),
+    /// };
+    /// let pose = Isometry3::new(
+    ///     Vector3::new(0.0, 0.0, 0.14),
+    ///     Vector3::z() * std::f64::consts::FRAC_PI_2,
+    /// );
+    /// let seen = body.transformed(&pose);
+    /// assert!((seen.com - Vector3::new(0.0, 0.01, 0.14)).norm() < 1e-15);
+    /// assert!((seen.inertia[(0, 0)] - 2e-4).abs() < 1e-15);
+    /// ```
     pub fn transformed(&self, pose: &Isometry3<f64>) -> Self {
         let r = pose.rotation.to_rotation_matrix();
         Self {
             mass: self.mass,
-            com: pose * nalgebra::Point3::from(self.com).coords,
+            com: pose
+                .transform_point(&nalgebra::Point3::from(self.com))
+                .coords,
             inertia: r.matrix() * self.inertia * r.matrix().transpose(),
         }
     }

@@ -42,3 +42,26 @@ fn exit_codes() {
     let usage = exe().args(["fk", "--chain"]).output().unwrap();
     assert_eq!(usage.status.code(), Some(2));
 }
+
+#[test]
+fn a_posture_that_starts_with_a_negative_angle_is_read() {
+    let out = exe()
+        .args([
+            "gravity",
+            "--chain",
+            "arm",
+            "--q",
+            "-0.5,0.3,-0.2,0,0.1,0",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["q"][0].as_f64(), Some(-0.5), "{v}");
+}

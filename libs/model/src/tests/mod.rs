@@ -6,6 +6,7 @@ mod cli;
 mod description;
 mod dynamics;
 mod kinematics;
+mod mass_properties;
 mod validation;
 
 /// A seeded runner that writes nothing into the tree.

@@ -245,3 +245,75 @@ fn malformed_urdf() {
     let e = load(&c);
     assert!(matches!(&e, ModelError::UrdfParse { .. }), "{e:?}");
 }
+
+#[test]
+fn an_inertia_short_of_the_triangle_inequality_by_round_off_is_refused() {
+    // I_xx + I_zz = I_yy - 1e-12: what other URDF consumers refuse, so this loader does too
+    let c = broken(
+        true,
+        "ixx=\"0.004013537623\" ixy=\"0\" ixz=\"0\" iyy=\"0.008027075245\" iyz=\"0\" izz=\"0.004013537623\"",
+        "ixx=\"0.004013537622\" ixy=\"0\" ixz=\"0\" iyy=\"0.008027075245\" iyz=\"0\" izz=\"0.004013537622\"",
+    );
+    let e = load(&c);
+    assert!(
+        matches!(&e, ModelError::BadInertia { link, .. } if link == "arm_link1"),
+        "{e:?}"
+    );
+    let text = e.to_string();
+    assert!(
+        text.contains("triangle inequality") && text.contains("1e-12"),
+        "the error names the rule and its tolerance: {text}"
+    );
+}
+
+#[test]
+fn an_inertia_that_is_not_positive_definite_is_refused() {
+    let c = broken(
+        true,
+        "ixx=\"0.000346666667\" ixy=\"0\" ixz=\"0\" iyy=\"0.000283333333\" iyz=\"0\" izz=\"0.000603333333\"",
+        "ixx=\"0.000346666667\" ixy=\"0.0005\" ixz=\"0\" iyy=\"0.000283333333\" iyz=\"0\" izz=\"0.000603333333\"",
+    );
+    let e = load(&c);
+    assert!(
+        matches!(&e, ModelError::BadInertia { link, .. } if link == "palm"),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("positive definite"), "{e}");
+}
+
+#[test]
+fn a_massive_link_without_inertia_is_refused() {
+    let c = broken(
+        true,
+        "ixx=\"0.000346666667\" ixy=\"0\" ixz=\"0\" iyy=\"0.000283333333\" iyz=\"0\" izz=\"0.000603333333\"",
+        "ixx=\"0\" ixy=\"0\" ixz=\"0\" iyy=\"0\" iyz=\"0\" izz=\"0\"",
+    );
+    let e = load(&c);
+    assert!(
+        matches!(&e, ModelError::BadInertia { link, .. } if link == "palm"),
+        "{e:?}"
+    );
+}
+
+#[test]
+fn every_shipped_inertia_keeps_the_triangle_inequality_exactly() {
+    // the shipped file loads unchanged where the check has no tolerance at all
+    let robot = urdf_rs::read_file(shipped_urdf()).unwrap();
+    for l in &robot.links {
+        let i = &l.inertial.inertia;
+        if l.inertial.mass.value == 0.0 {
+            continue;
+        }
+        assert!(
+            i.ixy == 0.0 && i.ixz == 0.0 && i.iyz == 0.0,
+            "{}: principal axes along the inertial frame",
+            l.name
+        );
+        let (a, b, c) = (i.ixx, i.iyy, i.izz);
+        assert!(
+            a > 0.0 && b > 0.0 && c > 0.0 && a + b >= c && a + c >= b && b + c >= a,
+            "{}: ({a}, {b}, {c})",
+            l.name
+        );
+    }
+}
