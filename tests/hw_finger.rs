@@ -1,6 +1,6 @@
-//! System tests of issue 7: finger 1 on a Dynamixel servo bus (`launch/sim-hw-finger.toml`:
-//! vllc-finger-1 on the dynamixel backend, dxl-emu bridged to plant-sim's finger 1), real
-//! time.
+//! System tests of the servo-bus finger: finger 1 on a Dynamixel servo bus
+//! (`launch/sim-hw-finger.toml`: vllc-finger-1 on the dynamixel backend, dxl-emu bridged to
+//! plant-sim's finger 1), real time.
 //!
 //! - the whole thesis task completes within the bounds of the real-time test of
 //!   `thesis_task.rs` (object within 5 mm / 0.05 rad of its place, tendons tense), with the

@@ -1,4 +1,4 @@
-//! System test of issue 8: a short lockstep run (tests/recording/short-lockstep.toml: the
+//! System test of the recording: a short lockstep run (tests/recording/short-lockstep.toml: the
 //! thesis task's approach, close and a 2 cm lift) is recorded by the launcher's recorder, and
 //! the file is read back
 //!

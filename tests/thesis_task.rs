@@ -1,9 +1,10 @@
-//! The thesis task (Section 5.2) end to end: every process of DESIGN.md spawned by the
+//! The thesis task (Section 5.2) end to end: every process of docs/DESIGN.md spawned by the
 //! launcher from the shipped launch files, bounds read from the run's `summary.json`.
 
 use handarm_system_tests::{Run, Scratch};
 
-/// The bounds of issue 6 for a lockstep run with feed-forward on.
+/// The thesis task's bounds (object placed on the support, tracking, fingertip distances,
+/// tendons, slips, arm speed) for a lockstep run with feed-forward on.
 fn assert_thesis_bounds(run: &Run) {
     let s = &run.summary;
     assert_eq!(s["task"]["result"], "ok", "task result: {:#}", s["task"]);

@@ -23,7 +23,7 @@ use serde::Deserialize;
 
 use crate::LaunchError;
 
-/// Clock mode of a whole run (DESIGN.md "Two clock modes").
+/// Clock mode of a whole run (docs/DESIGN.md "Two clock modes").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ClockMode {

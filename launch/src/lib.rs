@@ -1,4 +1,4 @@
-//! The handarm launcher: one launch file starts the whole process set of DESIGN.md.
+//! The handarm launcher: one launch file starts the whole process set of docs/DESIGN.md.
 //!
 //! - [`config`]: launch files (processes, rates, clock mode, named files), validated before
 //!   anything starts.

@@ -1,8 +1,8 @@
-//! Recording of a run (issue 8): on by default, off with `--no-record` or `[run] record =
-//! false`.
+//! Recording of a run: on by default, off with `--no-record` or `[run] record = false`
+//! (layout of the recording: docs/DESIGN.md, "The run recording").
 //!
 //! The launcher adds the `recorder` process itself (launch files do not list it, so every
-//! launch file records, the ones of other issues included): it starts **first** (so it is
+//! launch file records, whatever it was written for): it starts **first** (so it is
 //! subscribed before any publisher's first sample; the launcher waits for its ready file)
 //! and therefore stops **last** (reverse start order), after plant-sim and mlc-master have
 //! written their summaries, which it stores in the file. In lockstep it is a participant

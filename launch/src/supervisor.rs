@@ -1,6 +1,6 @@
 //! Starting, watching and stopping the children of a launch file.
 //!
-//! The contract of DESIGN.md ("Safety contract"): a child that dies raises estop, the rest
+//! The contract of docs/DESIGN.md ("Safety contract"): a child that dies raises estop, the rest
 //! stop in order (reverse start order: the MLC first, plant-sim last), and the launcher
 //! exits non-zero naming the child and its exit status. Ctrl-C (SIGINT/SIGTERM to the
 //! launcher) stops everything in the same order. Children run in their own process group,

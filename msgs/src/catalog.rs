@@ -2,8 +2,8 @@
 //! number of instances, in one place, so that nobody (recorder, report, tests) lists the
 //! topics twice.
 //!
-//! - [`TOPICS`]: the topic table of `DESIGN.md` (the lockstep protocol's `sim/ack` and the
-//!   event services are not data topics and are left out).
+//! - [`TOPICS`]: the topic table of `docs/DESIGN.md` (the lockstep protocol's `sim/ack` is
+//!   not a data topic and is left out).
 //! - [`MsgType`]: one value per payload type, with its versioned type name and a
 //!   [`MsgVisitor`] hook to get from the value to the Rust type (`MsgType::visit`).
 //! - [`AnyMsg`]: one sample of any payload type (a recorder's copy of a raw sample). With
@@ -56,7 +56,7 @@ impl Topic {
     }
 }
 
-/// Every data topic of a run (DESIGN.md topic table), in a fixed order.
+/// Every data topic of a run (docs/DESIGN.md topic table), in a fixed order.
 pub const TOPICS: &[Topic] = &[
     topic(
         paths::ARM_JOINT_STATE,

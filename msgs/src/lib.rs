@@ -1,6 +1,6 @@
 //! Wire message types and service names of handarm (no logic).
 //!
-//! Every payload of the topic table in `DESIGN.md` lives here. All of them are
+//! Every payload of the topic table in `docs/DESIGN.md` lives here. All of them are
 //!
 //! - `#[repr(C)]` and [`ZeroCopySend`](iceoryx2::prelude::ZeroCopySend), fixed size, no heap;
 //! - free of implicit padding (explicit `_reserved` fields, always zero), so that a recording

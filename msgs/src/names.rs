@@ -5,7 +5,7 @@
 
 use crate::FINGERS;
 
-/// The paths of the topic table in `DESIGN.md`; `{i}` stands for the finger index.
+/// The paths of the topic table in `docs/DESIGN.md`; `{i}` stands for the finger index.
 pub mod paths {
     /// `arm/joint_state`: [`ArmJointState`](crate::ArmJointState).
     pub const ARM_JOINT_STATE: &str = "arm/joint_state";

@@ -1,5 +1,6 @@
 //! dxl-emu: a pseudo-terminal that answers Dynamixel Protocol 2.0 as the five X-series
-//! servos of one finger (issue 7), for tests and for users without hardware.
+//! servos of one finger (the device side of vllc-finger's servo-bus backend), for tests and
+//! for users without hardware.
 //!
 //! - [`pty`]: the pseudo-terminal (raw mode) and the symlink that publishes its slave path;
 //! - [`bank`]: the servos' control tables, the device side of the protocol (PING, READ,

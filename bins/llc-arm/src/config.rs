@@ -1,7 +1,7 @@
 //! The `--config` TOML of llc-arm: gains of the arm law (4.54), damping of the regularized
 //! pseudoinverse (4.43)-(4.52), and the safety thresholds (freshness bounds, start-up
 //! grace, joint range margin). Every field is optional; the defaults are those of
-//! [`ArmLlcConfig::default`] and of DESIGN.md's safety contract, and `config/default.toml`
+//! [`ArmLlcConfig::default`] and of docs/DESIGN.md's safety contract, and `config/default.toml`
 //! spells them all out.
 
 use std::path::Path;
@@ -28,7 +28,7 @@ pub struct Config {
     pub safety: Safety,
 }
 
-/// Safety thresholds of llc-arm (DESIGN.md, "Safety contract").
+/// Safety thresholds of llc-arm (docs/DESIGN.md, "Safety contract").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Safety {

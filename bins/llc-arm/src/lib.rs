@@ -37,7 +37,7 @@ pub use law::{ArmCore, ArmInputs, ArmOutputs, JOINT_STATE, PALM_GOAL};
 
 /// Process name: `status/llc-arm`, lockstep participant `llc-arm`.
 pub const PROCESS_NAME: &str = "llc-arm";
-/// Default cycle rate, Hz (DESIGN.md).
+/// Default cycle rate, Hz (docs/DESIGN.md).
 pub const DEFAULT_RATE_HZ: f64 = 500.0;
 
 /// The command line of `llc-arm`.

@@ -1,7 +1,7 @@
 //! The `--config` TOML of llc-finger: gains of the finger law (4.58) and of its null-space
 //! joint-limit task, damping of the regularized pseudoinverse (4.43)-(4.52), and the safety
 //! thresholds (freshness bounds, start-up grace, joint range margin). Every field is
-//! optional; the defaults are those of [`FingerLlcConfig::default`] and of DESIGN.md's
+//! optional; the defaults are those of [`FingerLlcConfig::default`] and of docs/DESIGN.md's
 //! safety contract, and `config/default.toml` spells them all out.
 
 use std::path::Path;
@@ -27,7 +27,7 @@ pub struct Config {
     pub safety: Safety,
 }
 
-/// Safety thresholds of llc-finger (DESIGN.md, "Safety contract").
+/// Safety thresholds of llc-finger (docs/DESIGN.md, "Safety contract").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Safety {

@@ -36,7 +36,7 @@ pub use config::{Config, Safety};
 pub use error::LlcFingerError;
 pub use law::{FingerCore, FingerInputs, FingerOutputs, FingerVector, JOINT_STATE, TIP_REF};
 
-/// Default cycle rate, Hz (DESIGN.md).
+/// Default cycle rate, Hz (docs/DESIGN.md).
 pub const DEFAULT_RATE_HZ: f64 = 500.0;
 
 /// Process name of finger `i`: `llc-finger-<i>` (status topic, lockstep participant).

@@ -42,7 +42,7 @@ pub use task::Task;
 
 /// Process name: `status/mlc-master`, lockstep participant `mlc-master`.
 pub const PROCESS_NAME: &str = "mlc-master";
-/// Default cycle rate, Hz (DESIGN.md).
+/// Default cycle rate, Hz (docs/DESIGN.md).
 pub const DEFAULT_RATE_HZ: f64 = 100.0;
 /// Exit code of a failed task (phase timeout, SAFE, law error).
 pub const EXIT_TASK_FAILED: u8 = 3;

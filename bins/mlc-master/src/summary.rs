@@ -1,6 +1,7 @@
 //! `<run-dir>/mlc-master.json`: the task's outcome in simulated-time, deterministic numbers
-//! only (format in the system notes): phase timeline, per coordinated segment the tracking
-//! errors, and the fingertip mutual-distance error (4.4)-(4.9) during manipulation.
+//! only (format in docs/DESIGN.md, "Run summaries and verdicts"): phase timeline, per
+//! coordinated segment the tracking errors, and the fingertip mutual-distance error
+//! (4.4)-(4.9) during manipulation.
 
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -1,6 +1,6 @@
-//! Real-time factor of `plant-sim` in lockstep (issue 5): the full thesis scene, controllers
-//! replaced by one participant that acks every 1 ms tick (with a small closed-loop command),
-//! for 5 s simulated each round. Four settings of the handshake:
+//! Real-time factor of `plant-sim` in lockstep (docs/BENCHMARKS.md): the full thesis scene,
+//! controllers replaced by one participant that acks every 1 ms tick (with a small
+//! closed-loop command), for 5 s simulated each round. Four settings of the handshake:
 //! 1. the master sleeping on the acks, the participant on the ring (the whole system's
 //!    setting: ten participants on two CPUs);
 //! 2. the master spinning up to 50 us for the acks (`--lockstep-spin-us 50`);
@@ -9,8 +9,8 @@
 //!    with a CPU of its own;
 //! 4. as 3, with plant-sim pinned to CPU 0 and the participant to CPU 1 (what `--rt --cpu`
 //!    does on a real-time set-up), so that the scheduler never puts the two spinning
-//!    processes on one CPU. This is the issue's measurement: target >= 20x, the median of
-//!    five rounds.
+//!    processes on one CPU. This setting has the lockstep target: a real-time factor of
+//!    at least 20x, the median of five rounds.
 //!
 //! Also printed, for comparison: plant-sim alone in lockstep (no participant: publishing
 //! and clock without waits), and the bare `Plant` in this process (no I/O at all: the

@@ -1,5 +1,6 @@
 //! The `plant-sim` process around the [`Plant`]: command line, topics, both clock modes, the
-//! actuator watchdogs, and the run summary `plant-sim.json` (/work/notes/system.md).
+//! actuator watchdogs, and the run summary `plant-sim.json` (docs/DESIGN.md, "Run
+//! summaries and verdicts").
 //!
 //! Each tick k (the scene's `[sim] tick_hz`, 1 kHz; 10 integration steps of 0.1 ms each):
 //! 1. publish `arm/joint_state`, `hw/finger/<i>/sensors` and `sim/truth`, stamped t_k;
@@ -318,7 +319,8 @@ impl From<&Isometry3<f64>> for PoseJson {
     }
 }
 
-/// `plant-sim.json` (/work/notes/system.md): simulated-time, deterministic quantities only.
+/// `plant-sim.json` (docs/DESIGN.md, "Run summaries and verdicts"): simulated-time,
+/// deterministic quantities only.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunSummary {
     /// simulated time at the end, s

@@ -1,4 +1,4 @@
-//! The PUMA 260's own joint velocity servo (part of the plant, DESIGN.md): per joint a PI
+//! The PUMA 260's own joint velocity servo (part of the plant, docs/DESIGN.md): per joint a PI
 //! law on the velocity error with gravity feed-forward and a torque limit,
 //! `tau = sat(g(q) + kp e + ki int e)`, `e = qd_ref - qd`, run at the servo rate with the
 //! torque held in between (zero-order hold, as the amplifiers do). The integrator is frozen

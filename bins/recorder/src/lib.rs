@@ -1,5 +1,5 @@
-//! recorder: writes every topic of a run to one MCAP file (issue 8), in the layout of
-//! `/work/notes/mcap-format.md`: one JSON channel per topic of the msgs
+//! recorder: writes every topic of a run to one MCAP file, in the layout of docs/DESIGN.md
+//! ("The run recording"): one JSON channel per topic of the msgs
 //! [`catalog`](handarm_msgs::catalog) (schema = the type's JSON Schema, metadata `service`
 //! and `type`), `/tf` (`foxglove.FrameTransform`, forward kinematics of every URDF joint,
 //! see [`tf`]) and `/scene` (`foxglove.SceneUpdate`, see [`scene`]), the URDF and the run's

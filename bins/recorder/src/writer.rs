@@ -15,18 +15,11 @@
 //! 64 ms of a 1 kHz topic) absorb a drain delayed by busy CPUs; what they cannot is counted
 //! as lost.
 //!
-//! Measured (`cargo bench -p handarm-recorder --bench overhead`, controllers' window lateness
-//! p99, median over runs, recorded / not recorded, 2 cores): 1.33x (20.6 vs 15.5 us, 4 runs)
-//! with the zstd workers at normal priority. Without them, five sets: 1.02x (4 runs), 1.07x,
-//! 1.14x, 1.01x, 1.07x (5 runs each); all 24 runs pooled 16.7 vs 15.8 us, 1.06x. The
-//! set-to-set spread comes mostly from the unrecorded runs (13.9-23.0 us; recorded
-//! 15.3-18.3 us).
-//! Diagnostic splits (`HANDARM_RECORDER_DIAG`, see `Diag`), 3 runs each: drained but
-//! discarded 0.93x, encoded but not written 0.96x, i.e. within the spread. What is left is
-//! the recorder's CPU time (`perf stat`: about 9 % of a core; `perf record`: about half of
-//! it zstd, the rest JSON encoding, `/tf`, sorting and the taps): a controller that wakes on
-//! a core running the idle-class recorder preempts it at once, but pays the switch (the
-//! writer is preempted a few hundred times a second, of about 10 000 controller wake-ups).
+//! The overhead of recording on the controllers' lateness is measured by
+//! `cargo bench -p handarm-recorder --bench overhead` (diagnostic splits with
+//! `HANDARM_RECORDER_DIAG`, see `Diag`); what is left is the recorder's CPU time: a
+//! controller that wakes on a core running the idle-class recorder preempts it at once, but
+//! pays the switch. Figures: see docs/BENCHMARKS.md.
 //!
 //! Lockstep hands batches over through a bounded queue, so a writer that falls behind slows
 //! simulated time down instead of growing without bound (and the file is complete when the
@@ -57,14 +50,13 @@ const LOCKSTEP_QUEUE: usize = 64;
 /// The scene is repeated this often (simulated or monotonic ns), so a viewer that seeks
 /// into the middle of the run still has it.
 const SCENE_PERIOD_NS: u64 = 1_000_000_000;
-/// zstd level: the fastest; level 3 made the full lockstep run's file no smaller (85 vs 77
-/// MB with these chunks) and its writer slower.
+/// zstd level: the fastest; level 3 made the full lockstep run's file no smaller with these
+/// chunks and its writer slower (see docs/BENCHMARKS.md).
 const ZSTD_LEVEL: u32 = 1;
 /// zstd worker threads: none, compression runs in the writer thread. The mcap crate's
 /// default (one worker per physical CPU) starts the workers from the thread that opens the
-/// file, at normal priority: they did a third of the recorder's CPU work outside
-/// `SCHED_IDLE`, next to the controllers (lateness p99 1.33x recorded/not, against 1.02x
-/// without them; see the module docs).
+/// file, at normal priority: they did part of the recorder's CPU work outside `SCHED_IDLE`,
+/// next to the controllers, and raised their lateness (see docs/BENCHMARKS.md).
 const ZSTD_THREADS: u32 = 0;
 /// Uncompressed chunk size: a few MB compress better than the crate's default 768 KiB.
 const CHUNK_BYTES: u64 = 4 << 20;

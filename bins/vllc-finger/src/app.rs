@@ -25,7 +25,7 @@ use crate::joint_sensors::WithJointSensors;
 use crate::sim::SimFinger;
 use crate::{Backend, Config, JointSensors, SafetyConfig, VllcError};
 
-/// Default cycle rate, Hz (DESIGN.md).
+/// Default cycle rate, Hz (docs/DESIGN.md).
 pub const DEFAULT_RATE_HZ: f64 = 1000.0;
 
 /// The command line of `vllc-finger`.
@@ -136,8 +136,9 @@ pub fn run(cli: &Cli) -> Result<RunSummary, VllcError> {
 }
 
 /// [`run`] with the backend `open` builds (on the process's runtime, for `finger`, with the
-/// safety bounds of the config): the seam where a hardware backend (issue 7) comes in. The
-/// backend is wrapped in [`guard`] (sensor checks, command limit) like any other.
+/// safety bounds of the config): the seam where a hardware backend (the Dynamixel servo
+/// bus, [`DxlFinger`], or another) comes in. The backend is wrapped in [`guard`] (sensor
+/// checks, command limit) like any other.
 pub fn run_with<H, F>(cli: &Cli, open: F) -> Result<RunSummary, VllcError>
 where
     H: FingerHardware,

@@ -100,7 +100,7 @@ pub fn default_gains() -> VllcGains {
     }
 }
 
-/// Safety bounds (DESIGN.md, "Safety contract").
+/// Safety bounds (docs/DESIGN.md, "Safety contract").
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SafetyConfig {

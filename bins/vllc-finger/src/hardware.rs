@@ -7,9 +7,10 @@
 //! - [`Saturating`]: the command limit where commands leave the process (a fraction of the
 //!   supply voltage, `±u_max <= 1`), non-finite commands replaced by zero, clamps counted.
 //!
-//! This issue has one implementation, the simulated finger of plant-sim
-//! ([`crate::sim::SimFinger`]); a servo-bus backend (issue 7) implements the same trait and
-//! is wrapped the same way, so nothing above the trait changes.
+//! Two backends implement it: the simulated finger of plant-sim ([`crate::sim::SimFinger`])
+//! and the Dynamixel servo bus ([`crate::dynamixel::DxlFinger`]), chosen by
+//! `[hardware] backend` in the config. Both are wrapped the same way ([`crate::guard`]), so
+//! nothing above the trait changes.
 
 use handarm_control::vllc::{JointVector, MOTORS, MotorVector};
 use handarm_model::JointLimit;

@@ -2,10 +2,10 @@
 //!
 //! The DIST-Hand measures its joint angles with Hall-effect sensors (thesis Section 3.3),
 //! read by the hand's own sensor board, not by the motor drivers. When the motors move to a
-//! servo bus (issue 7) the Hall sensors stay: their angles arrive on `hw/finger/<i>/sensors`
-//! (in simulation from plant-sim, on hardware from the sensor board's driver), and this
-//! wrapper puts them into the backend's readings, so the VLLC uses measured joint angles
-//! instead of the motor-angle estimate (4.70).
+//! servo bus (the Dynamixel backend) the Hall sensors stay: their angles arrive on
+//! `hw/finger/<i>/sensors` (in simulation from plant-sim, on hardware from the sensor
+//! board's driver), and this wrapper puts them into the backend's readings, so the VLLC uses
+//! measured joint angles instead of the motor-angle estimate (4.70).
 //!
 //! Why it matters: (4.70) `q = A+ B alpha` ignores the tendon stretch under load. With the
 //! shipped tendons (k = 2e4 N/m) the grasp forces of the thesis task stretch them enough

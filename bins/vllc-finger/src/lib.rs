@@ -5,7 +5,7 @@
 //!   disable, fault) and the safety wrappers around any implementation: [`Checked`] (sensor
 //!   validation) and [`Saturating`] (command limit, clamp count).
 //! - [`sim`]: the simulated backend over plant-sim's `hw/finger/<i>/*` topics.
-//! - [`dynamixel`]: the hardware backend over a Dynamixel Protocol 2.0 servo bus (issue 7),
+//! - [`dynamixel`]: the hardware backend over a Dynamixel Protocol 2.0 servo bus,
 //!   chosen by `[hardware] backend = "dynamixel"` in the config.
 //! - [`joint_sensors`]: [`joint_sensors::WithJointSensors`], the hand's Hall-effect joint
 //!   sensors beside an actuator backend (`[hardware] joint_sensors = "hall"`).

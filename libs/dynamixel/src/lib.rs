@@ -1,5 +1,6 @@
 //! Dynamixel Protocol 2.0 (ROBOTIS e-manual, "Protocol 2.0"): the packet codec, the X-series
-//! control table, the bus TOML of a finger, and a bus client over a serial port (issue 7).
+//! control table, the bus TOML of a finger, and a bus client over a serial port: the wire
+//! side of vllc-finger's servo-bus backend and of dxl-emu.
 //!
 //! - [`crc`]: the CRC-16 of the protocol (polynomial 0x8005, initial value 0, no reflection).
 //! - [`packet`]: instruction and status packets, byte stuffing (`FF FF FD` -> `FF FF FD FD`

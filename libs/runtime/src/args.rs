@@ -35,7 +35,7 @@ pub struct Args {
     /// Clock mode: absolute real-time deadlines, or lockstep simulated time from plant-sim.
     #[arg(long, value_enum, default_value_t = ClockMode::Realtime)]
     pub clock: ClockMode,
-    /// Cycle rate, Hz (each binary has its own default, see DESIGN.md).
+    /// Cycle rate, Hz (each binary has its own default, see docs/DESIGN.md).
     #[arg(long)]
     pub rate: Option<f64>,
     /// Lockstep tick rate of plant-sim's clock, Hz; every process's rate must divide it.

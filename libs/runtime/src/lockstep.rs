@@ -1,4 +1,4 @@
-//! The lockstep executor (DESIGN.md, "Two clock modes"): simulated time, deterministic.
+//! The lockstep executor (docs/DESIGN.md, "Two clock modes"): simulated time, deterministic.
 //!
 //! **Master** (plant-sim), per tick k: publish sensors stamped t_k (caller), then
 //! [`LockstepMaster::step`] publishes `sim/clock` k, rings exactly the participants whose
@@ -62,7 +62,8 @@ use std::time::{Duration, Instant};
 /// `--rt` SCHED_FIFO thread keeps it). A lockstep run is about throughput, not latency: a
 /// batch thread that is woken does not preempt the one running, so the master ringing its
 /// participants is not switched out after each ring, and a wake onto a busy CPU needs no
-/// reschedule interrupt (measured: whole-system real-time factor +2 %, median of 4 runs).
+/// reschedule interrupt (the whole system's real-time factor went up: see
+/// docs/BENCHMARKS.md).
 fn batch_scheduling() {
     // SAFETY: plain syscalls on the calling thread with valid arguments.
     unsafe {

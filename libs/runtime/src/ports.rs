@@ -7,7 +7,7 @@ use handarm_msgs::{Header, Stamped};
 use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
 
-/// How a lockstep cycle at t_k picks among received samples (DESIGN.md, lockstep). In
+/// How a lockstep cycle at t_k picks among received samples (docs/DESIGN.md, lockstep). In
 /// real-time mode both kinds take the newest sample received.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum InputKind {

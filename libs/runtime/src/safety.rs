@@ -1,4 +1,4 @@
-//! The safety contract of DESIGN.md: input freshness watchdogs and sample validation that
+//! The safety contract of docs/DESIGN.md: input freshness watchdogs and sample validation that
 //! latch SAFE, and the health record reported on `status/<process>`.
 
 use crate::ports::Subscriber;

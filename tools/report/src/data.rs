@@ -1,4 +1,4 @@
-//! Reading a run's `run.mcap` (layout in the system notes, "The run recording") into compact
+//! Reading a run's `run.mcap` (layout in docs/DESIGN.md, "The run recording") into compact
 //! per-topic time series: one fixed-size sample struct per message, decoded from the JSON
 //! body, no JSON values kept. Topics the report does not plot are only counted.
 

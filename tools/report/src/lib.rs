@@ -1,7 +1,7 @@
-//! handarm-report: thesis plots and report.md from a run's MCAP recording (issue 8).
+//! handarm-report: thesis plots and report.md from a run's MCAP recording.
 //!
 //! `handarm-report RUN.mcap [--out DIR]` reads the recording written by the `recorder`
-//! (layout in the system notes, "The run recording"), and writes into DIR (default
+//! (layout in docs/DESIGN.md, "The run recording"), and writes into DIR (default
 //! `<dir of RUN.mcap>/report`) every plot as `<name>.png` and `<name>.svg` plus `report.md`.
 //! The plots reproduce the thesis figures on our run:
 //!

@@ -4,8 +4,8 @@
 //!
 //! The pose over the support block is checked too: at (0.394, 0.35) it was out of reach
 //! with the palm down (joint 2 at its lower limit, the IK missed by several cm; in the
-//! process run the arm stopped there during carry); issue 6 moved the support to
-//! (0.33, 0.24).
+//! process run the arm stopped there during carry), so the shipped scene and task put the
+//! support at (0.33, 0.24).
 
 use crate::common::*;
 use handarm_model::HandArm;

@@ -1,5 +1,5 @@
 //! The whole thesis task in the ideal kinematic loop (perfect LLCs): it completes with the
-//! issue's bounds, feed-forward off gives the ramp error |v| / (gamma_A + gamma_H), a stuck
+//! task's bounds, feed-forward off gives the ramp error |v| / (gamma_A + gamma_H), a stuck
 //! arm times out with the numbers, and the summary is byte-identical for identical runs.
 
 use crate::common::*;

@@ -50,8 +50,8 @@ fn shipped_task_agrees_with_the_scene() {
     // the weakest contact (index or middle) carries a third of the weight inside its cone
     assert!(mu * k * si > 1.2 * mass * g / 3.0);
     // the contact engages before the squeeze point: at touch (capture 0) or within the
-    // capture distance outside the surface, never after the point is inside (issue 6: a
-    // capture gap made the spring pull the fingertip in, counted as slips)
+    // capture distance outside the surface, never after the point is inside (a capture
+    // gap made the spring pull the fingertip in, counted as slips)
     let capture = scene_floats(&["contact", "capture_distance"])[0];
     assert!(capture >= 0.0, "capture distance {capture} m");
 }

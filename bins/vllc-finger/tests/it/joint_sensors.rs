@@ -1,4 +1,4 @@
-//! `WithJointSensors` (issue 7): a bus-driven finger takes its joint angles from the hand's
+//! `WithJointSensors`: a bus-driven finger takes its joint angles from the hand's
 //! Hall sensors (`hw/finger/<i>/sensors`) instead of the motor-angle estimate (4.70), and a
 //! stale joint reading latches SAFE naming that input.
 

@@ -1,5 +1,5 @@
-//! A fixture writer: a small but realistic handarm recording per the MCAP layout of the
-//! system notes (every channel, a few phases, generated signals with known values).
+//! A fixture writer: a small but realistic handarm recording per the MCAP layout of
+//! docs/DESIGN.md (every channel, a few phases, generated signals with known values).
 
 #![allow(dead_code)]
 
