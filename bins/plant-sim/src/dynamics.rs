@@ -128,9 +128,14 @@ impl JointParams {
     }
 
     /// Friction plus stop torque at (q, qd), and its damping `-d tau/d qd` (for the
-    /// linearly implicit step). The stop *spring* stays explicit (symplectic, so a bounce
-    /// conserves energy); it is stable while `sqrt(k / M_jj) dt < 2`, far from the case for
-    /// the shipped stops at 10 kHz (below 0.3).
+    /// linearly implicit step). The stop *spring* stays explicit (symplectic, so a resolved
+    /// bounce conserves energy). What it must resolve is `w = sqrt(k (M^-1)_jj)`, the joint's
+    /// effective inertia with every other joint free, not `M_jj`: it is stable while
+    /// `w dt < 2` and accurate for `w dt` of a few tenths. The shipped arm stops are far below
+    /// that in ordinary postures, but at the wrist singularity (joints 4 and 6 aligned) with
+    /// free fingers, joint 6's effective inertia falls by more than ten times and its stop
+    /// reaches `w dt` of about 0.7 at 10 kHz: such an impact is not resolved (docs/DESIGN.md,
+    /// *Known gaps*).
     fn passive(&self, q: f64, qd: f64) -> (f64, f64) {
         let inv_v = 1.0 / self.coulomb_velocity;
         let (sg, slope) = smooth_sign(qd * inv_v);

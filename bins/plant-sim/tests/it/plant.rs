@@ -53,6 +53,12 @@ fn energy_is_conserved_without_gravity_damping_or_actuation() {
     s.arm.servo.ki = [0.0; 6];
     s.arm.servo.gravity_feedforward = false;
     s.object.position = [2.0, 2.0, 2.0]; // floating, far from everything
+    // The free fingers swing the wrist through its singularity (joints 4 and 6 aligned),
+    // where joint 6's effective inertia 1/(M^-1)_66 falls to 4e-5 kg m^2: the shipped
+    // 2000 N m/rad stop would ring there at w dt = 0.7, an impact no explicit 10 kHz step
+    // resolves (it gained 0.6 % of the energy in this run). A softer stop (w dt = 0.2)
+    // keeps the test about the integrator, not about an unresolved mode.
+    s.arm.stops.stiffness = 200.0;
     let mut parts = RobotParts::from_model(model());
     parts.motor.stall_torque = 0.0; // windings open: no drive, no back-EMF
     parts.motor.viscous = 0.0;
@@ -71,11 +77,7 @@ fn energy_is_conserved_without_gravity_damping_or_actuation() {
     let inputs = PlantInputs::default();
     // Symplectic Euler has a bounded O(dt) energy error (it conserves a nearby "shadow"
     // energy) and no drift: compare the mean energy of the first and the last 0.1 s, and
-    // bound the pointwise deviation separately. With the windings open the motors give up
-    // the pretension at once and T1-T4 hang slack; a slack tendon that snaps taut on its
-    // free motor is a non-smooth event: this run has one, at 3.97 s, that leaves the energy
-    // half a percent higher and reads 2.6 % off in the millisecond of the snap itself. The
-    // bounds leave room for one or two such snaps; between them the energy holds to ~0.1 %.
+    // bound the pointwise deviation separately.
     let mut energies = Vec::with_capacity(10_001);
     energies.push(p.energy());
     for _ in 0..10_000 {
@@ -89,8 +91,8 @@ fn energy_is_conserved_without_gravity_damping_or_actuation() {
     let mean = |w: &[f64]| w.iter().sum::<f64>() / w.len() as f64;
     let drift = (mean(&energies[energies.len() - 100..]) - mean(&energies[..100])).abs() / e0;
     let worst = energies.iter().map(|e| (e - e0).abs()).fold(0.0, f64::max) / e0;
-    assert!(drift < 1e-2, "energy drift {drift:.3e} of {e0:.4} J");
-    assert!(worst < 5e-2, "energy error {worst:.3e} of {e0:.4} J");
+    assert!(drift < 1e-3, "energy drift {drift:.3e} of {e0:.4} J");
+    assert!(worst < 5e-3, "energy error {worst:.3e} of {e0:.4} J");
 }
 
 #[test]
