@@ -61,6 +61,21 @@ pub struct RotationError {
 /// `r` is the actual attitude R (columns i_b, j_b, k_b), `r_a` the goal attitude R_a
 /// (columns i_a, j_a, k_a), both rotations from their frame to `<0>`. `eps` is the
 /// threshold of (2.58) (use [`DEFAULT_SIN_EPS`]).
+///
+/// # Examples
+///
+/// ```
+/// use handarm_control::errors::{DEFAULT_SIN_EPS, RotationBranch, rotation_error};
+/// use nalgebra::{Rotation3, Vector3};
+///
+/// // the actual attitude is the goal turned by 0.3 rad about z: rho = 0.3 z (2.21)
+/// let goal = Rotation3::from_euler_angles(0.1, -0.2, 0.4);
+/// let actual = Rotation3::from_axis_angle(&Vector3::z_axis(), 0.3) * goal;
+/// let e = rotation_error(&actual, &goal, DEFAULT_SIN_EPS);
+/// assert!((e.rho - Vector3::new(0.0, 0.0, 0.3)).norm() < 1e-12);
+/// assert!((e.theta - 0.3).abs() < 1e-12);
+/// assert_eq!(e.branch, RotationBranch::Regular);
+/// ```
 pub fn rotation_error(r: &Rotation3<f64>, r_a: &Rotation3<f64>, eps: f64) -> RotationError {
     let b = r.matrix();
     let a = r_a.matrix();

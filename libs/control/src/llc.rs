@@ -405,6 +405,39 @@ impl FingerLlc {
 
     /// One cycle: q_dot = J_L* (x_hat_dot + gamma (x_hat - x)) + P (-k grad H) (4.58).
     /// Errors on non-finite input.
+    ///
+    /// # Examples
+    ///
+    /// The index finger of the shipped robot, its contact point 1 mm short of the reference:
+    ///
+    /// ```
+    /// use handarm_control::llc::{FingerLlc, FingerLlcConfig, FingerLlcInput};
+    /// use handarm_model::HandArm;
+    /// use nalgebra::{SVector, Vector3};
+    ///
+    /// let robot = HandArm::load_shipped().unwrap();
+    /// let finger = &robot.fingers[1];
+    /// let lower = SVector::<f64, 4>::from_fn(|j, _| finger.limits()[j].lower);
+    /// let upper = SVector::<f64, 4>::from_fn(|j, _| finger.limits()[j].upper);
+    /// let llc = FingerLlc::new(FingerLlcConfig::default(), lower, upper).unwrap();
+    ///
+    /// let q = SVector::<f64, 4>::new(0.0, 0.2, 0.3, 0.2);
+    /// let (tip, jacobian) = finger.fk_jacobian(&q);
+    /// let tip = tip.translation.vector;
+    /// let out = llc
+    ///     .step(&FingerLlcInput {
+    ///         q,
+    ///         jacobian: jacobian.fixed_rows::<3>(0).into_owned(),
+    ///         tip,
+    ///         tip_ref: tip + Vector3::new(0.0, 0.0, 0.001),
+    ///         tip_vel_ref: Vector3::zeros(),
+    ///     })
+    ///     .unwrap();
+    /// // the primary part moves the contact point along the error at rate gamma (4.58)
+    /// let v = jacobian.fixed_rows::<3>(0) * out.primary;
+    /// assert!((v - Vector3::new(0.0, 0.0, 0.01)).norm() < 1e-9);
+    /// assert!((out.error.z - 0.001).abs() < 1e-15);
+    /// ```
     pub fn step(&self, input: &FingerLlcInput) -> Result<FingerLlcOutput, ControlError> {
         let finite = input.q.iter().all(|x| x.is_finite())
             && input.tip.iter().all(|x| x.is_finite())

@@ -185,6 +185,27 @@ where
 {
     /// Regularized pseudoinverse of `j` (4.43)-(4.50), weighted by `weight` if given
     /// (4.44), (4.52). Errors on non-finite input or SVD failure.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use handarm_control::pinv::{Damping, RegularizedPinv};
+    /// use nalgebra::{SMatrix, SVector};
+    ///
+    /// // a 3 x 4 Jacobian, every singular value above s_max: nothing is damped, J J* = I
+    /// let j = SMatrix::<f64, 3, 4>::new(
+    ///     0.20, 0.08, 0.04, 0.0,
+    ///     0.0, 0.16, 0.12, 0.08,
+    ///     0.04, 0.0, 0.08, 0.12,
+    /// );
+    /// let p = RegularizedPinv::new(&j, &Damping::default(), None).unwrap();
+    /// assert_eq!(p.damped, 0);
+    /// let x_dot = SVector::<f64, 3>::new(0.01, -0.02, 0.005);
+    /// // (exact up to the floor k_min of the damping: Moore-Penrose to 1e-8 relative)
+    /// assert!((j * p.apply(&x_dot) - x_dot).norm() < 1e-9 * x_dot.norm());
+    /// // the secondary task's projector stays in the null space of J
+    /// assert!((j * p.null_projector).norm() < 1e-12);
+    /// ```
     pub fn new(
         j: &SMatrix<f64, M, N>,
         damping: &Damping,

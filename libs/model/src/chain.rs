@@ -229,6 +229,21 @@ impl<const N: usize> Chain<N> {
     }
 
     /// Forward kinematics: the end frame in the chain base frame.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use handarm_model::HandArm;
+    /// use nalgebra::SVector;
+    ///
+    /// let robot = HandArm::load_shipped().unwrap();
+    /// // the index fingertip's contact point in the palm frame, fingers at their zero posture
+    /// let tip = robot.fingers[1].fk(&SVector::<f64, 4>::zeros());
+    /// assert!(tip.translation.vector.norm() > 0.05);
+    /// // the palm frame in the arm base frame (the arm chain plus the tool offset (4.55))
+    /// let palm = robot.palm_chain().fk(&SVector::<f64, 6>::zeros());
+    /// assert!(palm.translation.vector.iter().all(|x| x.is_finite()));
+    /// ```
     pub fn fk(&self, q: &SVector<f64, N>) -> Isometry3<f64> {
         let mut t = Isometry3::identity();
         for i in 0..N {
@@ -252,6 +267,25 @@ impl<const N: usize> Chain<N> {
 
     /// Geometric Jacobian of the end frame: rows 0..3 the linear velocity of the end-frame
     /// origin, rows 3..6 the angular velocity, both in the base frame.
+    ///
+    /// # Examples
+    ///
+    /// ```
+    /// use handarm_model::HandArm;
+    /// use nalgebra::SVector;
+    ///
+    /// let robot = HandArm::load_shipped().unwrap();
+    /// let arm = robot.palm_chain();
+    /// let q = SVector::<f64, 6>::from([0.1, 0.9, -1.2, 0.2, 0.5, -0.3]);
+    /// let qd = SVector::<f64, 6>::from([0.2, -0.1, 0.3, 0.0, 0.1, 0.2]);
+    /// // the linear rows map joint rates to the palm origin's velocity: check against FK
+    /// let h = 1e-6;
+    /// let v = (arm.fk(&(q + qd * h)).translation.vector
+    ///     - arm.fk(&(q - qd * h)).translation.vector)
+    ///     / (2.0 * h);
+    /// let j = arm.jacobian(&q);
+    /// assert!((j.fixed_rows::<3>(0) * qd - v).norm() < 1e-8);
+    /// ```
     pub fn jacobian(&self, q: &SVector<f64, N>) -> SMatrix<f64, 6, N> {
         self.fk_jacobian(q).1
     }
