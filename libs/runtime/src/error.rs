@@ -53,6 +53,14 @@ pub enum RuntimeError {
         /// The iceoryx2 error.
         what: String,
     },
+    /// The domain lock file could not be opened or locked.
+    #[error("domain lock {path}: {what}")]
+    DomainLock {
+        /// The lock file.
+        path: String,
+        /// What failed.
+        what: String,
+    },
     /// Installing the SIGINT/SIGTERM handlers failed.
     #[error("cannot install signal handler for signal {signal}")]
     Signal {

@@ -32,6 +32,7 @@
 
 mod args;
 mod clock;
+mod domain_lock;
 mod doorbell;
 mod error;
 mod lockstep;

@@ -6,8 +6,16 @@
 //! run in `/dev/shm` and `/tmp/iceoryx2` carries the domain (and `.` cannot occur in a
 //! domain, so no domain's prefix is a prefix of another's). Node listing and dead-node cleanup
 //! use that config, so they see exactly the nodes of one domain.
+//!
+//! iceoryx2's node counter of a domain (its global management segment) outlives every node;
+//! its removal is sound only when no other process uses the domain. The last process out
+//! removes it, and *last* is proved, not guessed: every [`Runtime`] holds a shared lock on
+//! the domain's lock file for its whole life, and the counter goes only under that lock
+//! taken exclusively (see `domain_lock`), by the last process's drop or by
+//! [`clean_domain`] once no process is left.
 
 use crate::RuntimeError;
+use crate::domain_lock::DomainLock;
 use crate::ports::{InputKind, Publisher, Subscriber};
 use crate::tap::{TAP_BUFFER, Tap};
 use handarm_msgs::{ServiceNames, Stamped};
@@ -83,21 +91,31 @@ struct Inner {
     config: Config,
     node: std::mem::ManuallyDrop<Node<Ipc>>,
     cleanup: Cleanup,
+    /// this process's share of the domain lock (taken before the node, left after it)
+    lock: Option<DomainLock>,
 }
 
 impl Drop for Inner {
-    /// Drops the node; if it was the last node of the domain, also removes the domain's
-    /// persistent node counter segment (`*.global_mgmt` in `/dev/shm`), so that a finished
-    /// run leaves no file at all.
+    /// Drops the node, then leaves the domain lock; if this process was the last in the
+    /// domain, it also removes the domain's persistent node counter segment (`*.global_mgmt`
+    /// in `/dev/shm`) and the lock file, so that a finished run leaves no file at all.
     fn drop(&mut self) {
         // SAFETY: `node` is not used after this point.
         unsafe { std::mem::ManuallyDrop::drop(&mut self.node) };
-        remove_counter_if_empty(&self.config);
+        if let Some(lock) = self.lock.take() {
+            let config = &self.config;
+            lock.leave(|| {
+                remove_counter_when_alone(config);
+            });
+        }
     }
 }
 
-/// Removes the domain's node counter segment if no node (alive or dead) is left.
-fn remove_counter_if_empty(config: &Config) -> bool {
+/// Removes the domain's node counter segment if no node (alive or dead) is listed. Call only
+/// while holding the domain lock exclusively: iceoryx2's removal requires that no other
+/// process uses the domain, which the exclusive lock proves for every process of this crate
+/// (see `domain_lock`); listing the nodes alone could not (a node may be in creation).
+fn remove_counter_when_alone(config: &Config) -> bool {
     let mut others = false;
     let _ = Node::<Ipc>::list(config, |state| {
         tracing::debug!(node = ?state.node_id(), "node still in the domain");
@@ -107,19 +125,25 @@ fn remove_counter_if_empty(config: &Config) -> bool {
     if others {
         return false;
     }
-    // SAFETY: no node of the domain exists any more. A node of the domain being created this
-    // very moment keeps its mapping of the counter; its id stays unique through its process
-    // id and creation time.
+    // SAFETY: the caller holds the domain lock exclusively, so no other process of this
+    // crate is in the domain or can join it until the lock is released, and no node of the
+    // domain (alive or dead) is listed: the segment's contract, no other process using the
+    // domain, holds.
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Ipc>(config) }.unwrap_or(false)
 }
 
 /// Cleans a domain from outside (the launcher after a run, test harnesses): removes the
-/// resources of its dead nodes and, if no node is left, its node counter, so that nothing of
-/// the domain stays in `/dev/shm`.
+/// resources of its dead nodes and, if no process is left in the domain (the domain lock
+/// taken exclusively), its node counter and lock file, so that nothing of the domain stays
+/// in `/dev/shm`.
 pub fn clean_domain(domain: &str) -> Result<Cleanup, RuntimeError> {
     let config = domain_config(domain)?;
     let cleanup = remove_dead_nodes(&config);
-    remove_counter_if_empty(&config);
+    if let Some(lock) = DomainLock::alone(domain)? {
+        lock.clean_and_remove(|| {
+            remove_counter_when_alone(&config);
+        });
+    }
     // the lockstep doorbell board of a killed plant-sim (not an iceoryx2 resource)
     crate::doorbell::remove_stale(domain);
     Ok(cleanup)
@@ -141,6 +165,11 @@ impl Runtime {
     pub fn new(domain: &str, process: &str) -> Result<Self, RuntimeError> {
         let names = ServiceNames::new(domain)?;
         let config = domain_config(domain)?;
+        let node_name = NodeName::new(process).map_err(|e| RuntimeError::Name {
+            name: process.to_owned(),
+            what: format!("{e:?}"),
+        })?;
+        let lock = DomainLock::join(domain)?;
         let cleanup = remove_dead_nodes(&config);
         if cleanup.removed + cleanup.failed > 0 {
             tracing::info!(
@@ -150,19 +179,24 @@ impl Runtime {
                 "removed resources of dead nodes"
             );
         }
-        let node_name = NodeName::new(process).map_err(|e| RuntimeError::Name {
-            name: process.to_owned(),
-            what: format!("{e:?}"),
-        })?;
-        let node = NodeBuilder::new()
+        let node = match NodeBuilder::new()
             .name(&node_name)
             .config(&config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
-            .map_err(|e| RuntimeError::Node {
-                node: process.to_owned(),
-                what: format!("{e:?}"),
-            })?;
+        {
+            Ok(node) => node,
+            Err(e) => {
+                // leave as if the node had existed: the last one out cleans the domain
+                lock.leave(|| {
+                    remove_counter_when_alone(&config);
+                });
+                return Err(RuntimeError::Node {
+                    node: process.to_owned(),
+                    what: format!("{e:?}"),
+                });
+            }
+        };
         Ok(Self {
             inner: std::rc::Rc::new(Inner {
                 names,
@@ -170,6 +204,7 @@ impl Runtime {
                 config,
                 node: std::mem::ManuallyDrop::new(node),
                 cleanup,
+                lock: Some(lock),
             }),
         })
     }

@@ -321,3 +321,24 @@ fn two_domains_at_once_do_not_interfere() {
     assert!(!fa.is_empty());
     assert!(fa.iter().all(|f| !f.contains(&*db)));
 }
+
+#[test]
+fn the_node_counter_stays_while_another_process_is_in_the_domain() {
+    let d = Domain::new("last-out");
+    let mut hold = ChildGuard::probe("hold", &["hold", "--domain", &d]);
+    hold.wait_for("READY", T);
+    // a process that joins and leaves while the child is in the domain is not the last:
+    // the domain's node counter (and the lock file) must stay for the child
+    let rt = Runtime::new(&d, "visitor").unwrap();
+    drop(rt);
+    let left = domain_files(&d);
+    assert!(
+        left.iter().any(|f| f.ends_with("global_mgmt")),
+        "the counter was removed under a live process: {left:?}"
+    );
+    assert!(left.iter().any(|f| f.ends_with("domain-lock")), "{left:?}");
+    // the child is the last out: it removes everything
+    hold.term();
+    assert!(hold.wait(T).success());
+    assert_eq!(domain_files(&d), Vec::<String>::new());
+}

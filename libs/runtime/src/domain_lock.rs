@@ -1,0 +1,180 @@
+//! The domain lock: which handarm processes are in a domain, so that the domain's shared
+//! files are removed only by the provably last one.
+//!
+//! iceoryx2 keeps a node counter per domain (its global management segment, a file in
+//! `/dev/shm`) that outlives every node. Its removal is sound only when no other process uses
+//! the domain; listing the domain's nodes cannot prove that (a process may be creating its
+//! node between the listing and the removal). So every [`Runtime`](crate::Runtime) holds a
+//! shared `flock` on `/dev/shm/hdm.<domain>.domain-lock` for its whole life, taken before its
+//! node exists, and whoever wants to remove the domain's files takes the lock exclusively
+//! without waiting: it succeeds only when no other process holds it, i.e. when the remover is
+//! alone, and while it holds it no process can join. The kernel releases a killed process's
+//! lock, so a dead process never blocks the cleanup.
+//!
+//! The lock file itself goes last, under the exclusive lock. A joiner that opened the file
+//! just before it was unlinked finds, once it holds its shared lock, that the path no longer
+//! names its file, and opens the new one (the usual lock-file protocol). Processes that use
+//! the domain without this crate (e.g. a foreign iceoryx2 client) are outside the contract.
+
+use std::fs::{File, OpenOptions};
+use std::os::fd::AsRawFd;
+use std::os::unix::fs::MetadataExt;
+use std::path::PathBuf;
+
+use crate::RuntimeError;
+
+/// The lock file of `domain`.
+pub(crate) fn lock_path(domain: &str) -> PathBuf {
+    PathBuf::from("/dev/shm").join(format!("{}domain-lock", crate::shm_prefix(domain)))
+}
+
+/// A handle on the domain lock file (shared or exclusive, per how it was taken).
+#[derive(Debug)]
+pub(crate) struct DomainLock {
+    file: File,
+    path: PathBuf,
+}
+
+fn flock(file: &File, op: libc::c_int) -> std::io::Result<()> {
+    loop {
+        // SAFETY: `file` is an open descriptor for the whole call; flock has no other
+        // memory effects.
+        let r = unsafe { libc::flock(file.as_raw_fd(), op) };
+        if r == 0 {
+            return Ok(());
+        }
+        let e = std::io::Error::last_os_error();
+        if e.kind() != std::io::ErrorKind::Interrupted {
+            return Err(e);
+        }
+    }
+}
+
+impl DomainLock {
+    /// Opens (creating it if needed) and locks the domain's lock file with `op`
+    /// (`LOCK_SH`, or `LOCK_EX | LOCK_NB`), retrying while a remover unlinks it under us.
+    /// `Ok(None)`: `LOCK_NB` and another process holds the lock.
+    fn take(domain: &str, op: libc::c_int) -> Result<Option<Self>, RuntimeError> {
+        let path = lock_path(domain);
+        let err = |what: String| RuntimeError::DomainLock {
+            path: path.display().to_string(),
+            what,
+        };
+        loop {
+            let file = OpenOptions::new()
+                .read(true)
+                .write(true)
+                .create(true)
+                .truncate(false)
+                .open(&path)
+                .map_err(|e| err(format!("open: {e}")))?;
+            match flock(&file, op) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(None),
+                Err(e) => return Err(err(format!("flock: {e}"))),
+            }
+            let ours = file.metadata().map_err(|e| err(format!("fstat: {e}")))?;
+            match std::fs::metadata(&path) {
+                Ok(now) if now.ino() == ours.ino() && now.dev() == ours.dev() => {
+                    return Ok(Some(Self { file, path }));
+                }
+                // unlinked (or replaced) by a remover between our open and our lock: again
+                _ => continue,
+            }
+        }
+    }
+
+    /// Joins the domain: a shared lock, held until the handle is dropped or
+    /// [`DomainLock::leave`] is called. Waits while a remover holds the lock (microseconds).
+    pub(crate) fn join(domain: &str) -> Result<Self, RuntimeError> {
+        Self::take(domain, libc::LOCK_SH)?.ok_or_else(|| RuntimeError::DomainLock {
+            path: lock_path(domain).display().to_string(),
+            what: "flock: a blocking shared lock reported WouldBlock".into(),
+        })
+    }
+
+    /// The exclusive lock, if no other process holds the domain lock now.
+    pub(crate) fn alone(domain: &str) -> Result<Option<Self>, RuntimeError> {
+        Self::take(domain, libc::LOCK_EX | libc::LOCK_NB)
+    }
+
+    /// Leaves the domain: if this process is the last in it, runs `clean` (remove the
+    /// domain's shared files) and removes the lock file, all under the exclusive lock.
+    /// Returns whether it was the last.
+    pub(crate) fn leave(self, clean: impl FnOnce()) -> bool {
+        // converting our shared lock: it succeeds only if nobody else holds one
+        if flock(&self.file, libc::LOCK_EX | libc::LOCK_NB).is_err() {
+            return false;
+        }
+        self.clean_and_remove(clean);
+        true
+    }
+
+    /// Under the exclusive lock: runs `clean`, then removes the lock file.
+    pub(crate) fn clean_and_remove(self, clean: impl FnOnce()) {
+        clean();
+        let _ = std::fs::remove_file(&self.path);
+        // dropping `file` releases the lock; a joiner blocked on the unlinked file retries
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn domain(tag: &str) -> String {
+        format!("dlock-{tag}-{}", std::process::id())
+    }
+
+    #[test]
+    fn a_domain_with_a_member_is_not_alone() {
+        // two open descriptions conflict even within one process, as two processes do
+        let d = domain("member");
+        let member = DomainLock::join(&d).unwrap();
+        assert!(DomainLock::alone(&d).unwrap().is_none());
+        drop(member);
+        let last = DomainLock::alone(&d)
+            .unwrap()
+            .expect("alone once the member left");
+        let mut cleaned = false;
+        last.clean_and_remove(|| cleaned = true);
+        assert!(cleaned);
+        assert!(!lock_path(&d).exists(), "the lock file goes last");
+    }
+
+    #[test]
+    fn only_the_last_to_leave_cleans_the_domain() {
+        let d = domain("last");
+        let a = DomainLock::join(&d).unwrap();
+        let b = DomainLock::join(&d).unwrap();
+        let mut runs = 0;
+        assert!(!a.leave(|| runs += 1), "b is still in the domain");
+        assert_eq!(runs, 0);
+        assert!(lock_path(&d).exists());
+        assert!(b.leave(|| runs += 1));
+        assert_eq!(runs, 1);
+        assert!(!lock_path(&d).exists());
+    }
+
+    #[test]
+    fn a_joiner_waiting_on_a_removed_lock_file_joins_the_new_one() {
+        let d = domain("race");
+        let remover = DomainLock::alone(&d).unwrap().expect("nobody else");
+        let d2 = d.clone();
+        let joiner = std::thread::spawn(move || DomainLock::join(&d2).unwrap());
+        // the joiner (usually) opens the file and blocks on its shared lock behind the
+        // remover; if it comes late it makes the new file itself: either way it must end up
+        // holding the file that the path names
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        remover.clean_and_remove(|| {});
+        let joined = joiner.join().unwrap();
+        let on_disk = std::fs::metadata(lock_path(&d)).expect("the joiner made a new file");
+        assert_eq!(on_disk.ino(), joined.file.metadata().unwrap().ino());
+        assert!(
+            DomainLock::alone(&d).unwrap().is_none(),
+            "the joiner holds the new file"
+        );
+        assert!(joined.leave(|| {}));
+        assert!(!lock_path(&d).exists());
+    }
+}
