@@ -1,30 +1,25 @@
-//! The `--config` TOML of llc-arm: gains of the arm law (4.54), damping of the regularized
-//! pseudoinverse (4.43)-(4.52), and the safety thresholds (freshness bounds, start-up
-//! grace, joint range margin). Every field is optional; the defaults are those of
-//! [`ArmLlcConfig::default`] and of docs/DESIGN.md's safety contract, and `config/default.toml`
-//! spells them all out.
+//! The `--config` TOML of llc-arm: `[law]`, the control crate's own
+//! [`ArmLlcConfig`] (gain of (4.54), damping of the regularized pseudoinverse (4.43)-(4.52),
+//! rotation threshold (2.58)), and `[safety]`, the thresholds of the process (freshness
+//! bounds, start-up grace, joint range margin). Every field is optional; the defaults are
+//! [`ArmLlcConfig::default`] and those of docs/DESIGN.md's safety contract, and
+//! `config/default.toml` spells them all out. The palm offset tT_p (4.55) comes from the
+//! robot description: `law.tool` is refused.
 
 use std::path::Path;
 
 use handarm_control::llc::{ArmLlcConfig, ToolOffset};
-use handarm_control::pinv::Damping;
+use handarm_runtime::llc::{ConfigError, Freshness, load_config};
 use nalgebra::Isometry3;
 use serde::Deserialize;
 
-use crate::LlcArmError;
-
 /// llc-arm configuration.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
-    /// gamma_A,llc of (4.54), 1/s (default 5.0).
-    pub gamma: f64,
-    /// threshold eps on |sin theta| of the rotation error (2.58) (default 1e-6).
-    pub rotation_eps: f64,
-    /// damping of the regularized pseudoinverse (4.49), Fig. 4.8 (default k_max = 1e-4,
-    /// k_min = 1e-12, s_max = 0.01).
-    pub damping: Damping,
-    /// freshness bounds and validation thresholds.
+    /// The arm law, without its tool offset.
+    pub law: ArmLlcConfig,
+    /// Freshness bounds and validation thresholds.
     pub safety: Safety,
 }
 
@@ -56,56 +51,49 @@ impl Default for Safety {
     }
 }
 
-impl Default for Config {
-    fn default() -> Self {
-        let law = ArmLlcConfig::default();
+impl From<&Safety> for Freshness {
+    fn from(s: &Safety) -> Self {
+        const MS: u64 = 1_000_000;
         Self {
-            gamma: law.gamma,
-            rotation_eps: law.rotation_eps,
-            damping: law.damping,
-            safety: Safety::default(),
+            joint_state_max_age_ns: s.joint_state_max_age_ms * MS,
+            goal_max_age_ns: s.palm_goal_max_age_ms * MS,
+            startup_grace_ns: s.startup_grace_ms * MS,
         }
     }
 }
 
 impl Config {
     /// Parses and checks a config text; `origin` names it in errors.
-    pub fn from_toml(text: &str, origin: &str) -> Result<Self, LlcArmError> {
-        let c: Config = toml::from_str(text).map_err(|source| LlcArmError::ConfigParse {
-            origin: origin.to_owned(),
-            source,
-        })?;
+    pub fn from_toml(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let c: Config = toml::from_str(text).map_err(|e| ConfigError::parse(origin, e))?;
         c.check(origin)?;
         Ok(c)
     }
 
     /// Reads `path`, or the defaults when `None`.
-    pub fn load(path: Option<&Path>) -> Result<Self, LlcArmError> {
-        let Some(path) = path else {
-            return Ok(Self::default());
-        };
-        let text = std::fs::read_to_string(path).map_err(|source| LlcArmError::ConfigRead {
-            file: path.to_owned(),
-            source,
-        })?;
-        Self::from_toml(&text, &path.display().to_string())
+    pub fn load(path: Option<&Path>) -> Result<Self, ConfigError> {
+        load_config(path, Self::from_toml)
     }
 
-    fn check(&self, origin: &str) -> Result<(), LlcArmError> {
-        let bad = |field: &'static str, value: u64, reason: &'static str| {
-            Err(LlcArmError::ConfigValue {
+    fn check(&self, origin: &str) -> Result<(), ConfigError> {
+        let bad = |field: &'static str, value: String, reason: &'static str| {
+            Err(ConfigError::Value {
                 origin: origin.to_owned(),
                 field,
-                value: value.to_string(),
+                value,
                 reason,
             })
         };
         let s = &self.safety;
         if s.joint_state_max_age_ms == 0 {
-            return bad("safety.joint_state_max_age_ms", 0, "must be > 0");
+            return bad("safety.joint_state_max_age_ms", "0".into(), "must be > 0");
         }
         if s.palm_goal_max_age_ms == 0 {
-            return bad("safety.palm_goal_max_age_ms", 0, "must be > 0");
+            return bad("safety.palm_goal_max_age_ms", "0".into(), "must be > 0");
+        }
+        if self.law.tool != ToolOffset::default() {
+            let value = format!("{:?}", self.law.tool);
+            return bad("law.tool", value, "is the robot description's tool frame");
         }
         Ok(())
     }
@@ -113,16 +101,9 @@ impl Config {
     /// The arm law's configuration, with the palm-on-flange offset tT_p of (4.55) taken from
     /// the robot description.
     pub fn law(&self, tool: &Isometry3<f64>) -> ArmLlcConfig {
-        let t = tool.translation.vector;
-        let q = tool.rotation.quaternion().coords; // [x, y, z, w]
         ArmLlcConfig {
-            gamma: self.gamma,
-            damping: self.damping,
-            rotation_eps: self.rotation_eps,
-            tool: ToolOffset {
-                translation: [t.x, t.y, t.z],
-                rotation: [q.x, q.y, q.z, q.w],
-            },
+            tool: ToolOffset::from(tool),
+            ..self.law
         }
     }
 }
@@ -130,6 +111,7 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use handarm_control::pinv::Damping;
 
     /// Every file in `config/` parses and passes the checks; `default.toml` is the defaults.
     #[test]
@@ -162,17 +144,26 @@ mod tests {
     #[test]
     fn unknown_fields_and_bad_values_are_refused() {
         let e = Config::from_toml("gama = 3.0", "x.toml").unwrap_err();
-        assert!(matches!(e, LlcArmError::ConfigParse { .. }), "{e:?}");
+        assert!(matches!(e, ConfigError::Parse { .. }), "{e:?}");
         let e = Config::from_toml("[safety]\nfoo = 1", "x.toml").unwrap_err();
-        assert!(matches!(e, LlcArmError::ConfigParse { .. }), "{e:?}");
+        assert!(matches!(e, ConfigError::Parse { .. }), "{e:?}");
         let e = Config::from_toml("[safety]\njoint_state_max_age_ms = 0", "x.toml").unwrap_err();
         assert!(
             e.to_string().contains("safety.joint_state_max_age_ms"),
             "{e}"
         );
-        let c = Config::from_toml("gamma = 2.5\n[damping]\ns_max = 0.02", "x.toml").unwrap();
-        assert_eq!(c.gamma, 2.5);
-        assert_eq!(c.damping.s_max, 0.02);
-        assert_eq!(c.damping.k_max, Damping::default().k_max);
+        let c =
+            Config::from_toml("[law]\ngamma = 2.5\n[law.damping]\ns_max = 0.02", "x.toml").unwrap();
+        assert_eq!(c.law.gamma, 2.5);
+        assert_eq!(c.law.damping.s_max, 0.02);
+        assert_eq!(c.law.damping.k_max, Damping::default().k_max);
+    }
+
+    /// The tool offset is the robot description's: the config may not set it.
+    #[test]
+    fn the_tool_offset_is_refused() {
+        let e =
+            Config::from_toml("[law.tool]\ntranslation = [0.0, 0.0, 0.1]", "x.toml").unwrap_err();
+        assert!(e.to_string().contains("law.tool"), "{e}");
     }
 }

@@ -1,42 +1,14 @@
 //! The one error enum of the llc-arm crate.
 
-use std::path::PathBuf;
+use handarm_runtime::llc::ConfigError;
 
 /// Everything that stops llc-arm from starting or running. Cycle-level faults (stale or
 /// invalid inputs, a failing law) never end up here: they latch SAFE instead.
 #[derive(Debug, thiserror::Error)]
 pub enum LlcArmError {
-    /// The `--config` file cannot be read.
-    #[error("cannot read config file {file}")]
-    ConfigRead {
-        /// The file.
-        file: PathBuf,
-        /// The I/O error.
-        #[source]
-        source: std::io::Error,
-    },
-    /// The `--config` file is not valid TOML or does not match the schema (unknown field,
-    /// wrong type).
-    #[error("config {origin}: invalid")]
-    ConfigParse {
-        /// File name, or `<string>`.
-        origin: String,
-        /// The TOML decoder's error (names the line and the field).
-        #[source]
-        source: toml::de::Error,
-    },
-    /// A config value is out of range.
-    #[error("config {origin}: field `{field}` = {value}: {reason}")]
-    ConfigValue {
-        /// File name, or `<string>`.
-        origin: String,
-        /// Dotted path of the field, e.g. `safety.joint_state_max_age_ms`.
-        field: &'static str,
-        /// The value as read.
-        value: String,
-        /// What is wrong with it.
-        reason: &'static str,
-    },
+    /// The `--config` file cannot be read, decoded, or has a value out of range.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
     /// The robot description (URDF + tendon TOML) cannot be loaded.
     #[error("robot description")]
     Model(#[from] handarm_model::ModelError),

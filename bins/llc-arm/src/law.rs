@@ -18,9 +18,9 @@ use nalgebra::{Isometry3, SVector, Vector6};
 use crate::{Config, LlcArmError};
 
 /// Input index of `arm/joint_state` (bit 0 of `stale_mask`, `safe_input` 0).
-pub const JOINT_STATE: u32 = 0;
+pub const JOINT_STATE: u32 = handarm_runtime::llc::JOINT_STATE;
 /// Input index of `arm/palm_goal` (bit 1 of `stale_mask`, `safe_input` 1).
-pub const PALM_GOAL: u32 = 1;
+pub const PALM_GOAL: u32 = handarm_runtime::llc::GOAL;
 
 /// The inputs of one cycle, as the guarded ports delivered them (`None`: missing, stale or
 /// invalid this cycle).

@@ -15,8 +15,8 @@
 //!   position limits; every clamped command is counted (`Health::count_clamps`).
 //!
 //! Modules: [`config`] (the `--config` TOML), [`law`] (the pure cycle, unit-tested in a
-//! kinematic loop), [`LlcArm`] (ports + the cycle the runtime calls), [`run`] (what `main`
-//! does).
+//! kinematic loop), [`LlcArm`] (the runtime's LLC shell over [`ArmCore`]: ports + the cycle
+//! the runtime calls), [`run`] (what `main` does).
 
 pub mod config;
 mod error;
@@ -26,10 +26,8 @@ use std::path::PathBuf;
 
 use handarm_model::HandArm;
 use handarm_msgs::{ArmJointState, ArmJointVelRef, Header, PalmGoal, PalmState, Pose, Twist};
-use handarm_runtime::{
-    Args, Flow, Health, Input, InputKind, Process, Publisher, RunSummary, Runtime, RuntimeError,
-    Tick,
-};
+use handarm_runtime::llc::{LlcShell, LlcTask, LlcTopics, run_llc};
+use handarm_runtime::{Args, Health, InputKind, RangeCheck, RunSummary};
 
 pub use config::{Config, Safety};
 pub use error::LlcArmError;
@@ -61,73 +59,56 @@ pub struct Cli {
     pub config: Option<PathBuf>,
 }
 
-/// llc-arm's ports and law: [`LlcArm::cycle`] is the function the runtime runs.
-#[derive(Debug)]
-pub struct LlcArm {
-    core: ArmCore,
-    joints: Input<ArmJointState>,
-    goal: Input<PalmGoal>,
-    vel_ref: Publisher<ArmJointVelRef>,
-    palm_state: Publisher<PalmState>,
-    last: Option<ArmOutputs>,
-}
+/// llc-arm's ports and law: [`LlcShell::cycle`] is the function the runtime runs. It reads
+/// `arm/joint_state` and `arm/palm_goal`, and publishes `arm/joint_vel_ref` (always: zero when
+/// holding or SAFE) and `arm/palm_state` (when the joint state is valid).
+pub type LlcArm = LlcShell<ArmCore>;
 
-impl LlcArm {
-    /// Opens the ports on `rt` with the freshness bounds and start-up grace of `safety`.
-    pub fn new(rt: &Runtime, core: ArmCore, safety: &Safety) -> Result<Self, RuntimeError> {
-        let names = rt.names();
-        let ms = 1_000_000;
-        let grace = safety.startup_grace_ms * ms;
-        let js = rt.subscriber::<ArmJointState>(&names.arm_joint_state(), InputKind::Sensor)?;
-        let goal = rt.subscriber::<PalmGoal>(&names.arm_palm_goal(), InputKind::Peer)?;
-        Ok(Self {
-            core,
-            joints: Input::new(js, JOINT_STATE, safety.joint_state_max_age_ms * ms)
-                .with_startup_grace(grace),
-            goal: Input::new(goal, PALM_GOAL, safety.palm_goal_max_age_ms * ms)
-                .with_range(goal_in_range)
-                .with_startup_grace(grace),
-            vel_ref: rt.publisher::<ArmJointVelRef>(&names.arm_joint_vel_ref())?,
-            palm_state: rt.publisher::<PalmState>(&names.arm_palm_state())?,
-            last: None,
+impl LlcTask for ArmCore {
+    type JointState = ArmJointState;
+    type Goal = PalmGoal;
+    type Command = ArmJointVelRef;
+    type State = PalmState;
+    type Outputs = ArmOutputs;
+
+    fn topics(&self, names: &handarm_msgs::ServiceNames) -> LlcTopics {
+        LlcTopics {
+            joint_state: names.arm_joint_state(),
+            joint_state_kind: InputKind::Sensor,
+            goal: names.arm_palm_goal(),
+            command: names.arm_joint_vel_ref(),
+            state: names.arm_palm_state(),
+        }
+    }
+
+    fn goal_range(&self) -> Option<RangeCheck<PalmGoal>> {
+        Some(goal_in_range)
+    }
+
+    fn step(
+        &self,
+        joints: Option<ArmJointState>,
+        goal: Option<PalmGoal>,
+        dt_s: f64,
+        health: &mut Health,
+    ) -> ArmOutputs {
+        ArmCore::step(self, &ArmInputs { joints, goal }, dt_s, health)
+    }
+
+    fn command(&self, out: &ArmOutputs) -> ArmJointVelRef {
+        ArmJointVelRef::new(Header::default(), &out.vel_ref)
+    }
+
+    fn state(&self, out: &ArmOutputs) -> Option<PalmState> {
+        out.palm.as_ref().map(|(pose, twist)| PalmState {
+            header: Header::default(),
+            pose: Pose::from(pose),
+            twist: Twist::from(twist),
         })
     }
 
-    /// One cycle: read the guarded inputs, run the law, publish `arm/joint_vel_ref` (always:
-    /// zero when holding or SAFE) and `arm/palm_state` (when the joint state is valid).
-    pub fn cycle(&mut self, tick: &Tick, health: &mut Health) -> Result<Flow, RuntimeError> {
-        let inputs = ArmInputs {
-            joints: self.joints.read(tick, health)?.copied(),
-            goal: self.goal.read(tick, health)?.copied(),
-        };
-        let out = self.core.step(&inputs, tick.dt_s(), health);
-        if out.clamped {
-            health.count_clamps(1);
-        }
-        self.vel_ref
-            .publish_at(tick, ArmJointVelRef::new(Header::default(), &out.vel_ref))?;
-        if let Some((pose, twist)) = &out.palm {
-            self.palm_state.publish_at(
-                tick,
-                PalmState {
-                    header: Header::default(),
-                    pose: Pose::from(pose),
-                    twist: Twist::from(twist),
-                },
-            )?;
-        }
-        self.last = Some(out);
-        Ok(Flow::Continue)
-    }
-
-    /// The outputs of the last cycle.
-    pub fn last(&self) -> Option<&ArmOutputs> {
-        self.last.as_ref()
-    }
-
-    /// The law and model part.
-    pub fn core(&self) -> &ArmCore {
-        &self.core
+    fn clamped(&self, out: &ArmOutputs) -> bool {
+        out.clamped
     }
 }
 
@@ -140,17 +121,11 @@ pub fn goal_in_range(g: &PalmGoal) -> bool {
 /// What `main` does: load config and robot, join the domain, run until SIGINT/SIGTERM (or
 /// the lockstep master leaves).
 pub fn run(cli: &Cli) -> Result<RunSummary, LlcArmError> {
-    handarm_runtime::init_tracing(cli.rt.log_format)?;
-    let config = Config::load(cli.config.as_deref())?;
-    let model = HandArm::load(&cli.robot_urdf, &cli.robot_tendons)?;
-    let core = ArmCore::new(&model, &config)?;
-    let mut process = Process::new(PROCESS_NAME, &cli.rt)?;
-    let mut llc = LlcArm::new(process.runtime(), core, &config.safety)?;
-    let rate = cli.rt.rate_or(DEFAULT_RATE_HZ);
-    tracing::info!(rate_hz = rate, clock = ?cli.rt.clock, domain = %cli.rt.domain, "llc-arm running");
-    let summary = process.run(rate, |tick, health| llc.cycle(tick, health))?;
-    tracing::info!(cycles = summary.cycles, safe = ?summary.safe, "llc-arm stopped");
-    Ok(summary)
+    run_llc(PROCESS_NAME, &cli.rt, DEFAULT_RATE_HZ, || {
+        let config = Config::load(cli.config.as_deref())?;
+        let model = HandArm::load(&cli.robot_urdf, &cli.robot_tendons)?;
+        Ok((ArmCore::new(&model, &config)?, (&config.safety).into()))
+    })
 }
 
 #[cfg(test)]
@@ -159,7 +134,7 @@ mod tests {
     //! chosen stamps, calls [`LlcArm::cycle`] with hand-made ticks and reads the outputs.
     use super::*;
     use handarm_msgs::codes::SafeReason;
-    use handarm_runtime::{ClockMode, Subscriber};
+    use handarm_runtime::{ClockMode, Flow, Publisher, Runtime, Subscriber, Tick};
     use handarm_testkit::process::unique_domain;
     use nalgebra::{Isometry3, Translation3, Vector3, Vector6};
 

@@ -1,29 +1,23 @@
-//! The `--config` TOML of llc-finger: gains of the finger law (4.58) and of its null-space
-//! joint-limit task, damping of the regularized pseudoinverse (4.43)-(4.52), and the safety
-//! thresholds (freshness bounds, start-up grace, joint range margin). Every field is
-//! optional; the defaults are those of [`FingerLlcConfig::default`] and of docs/DESIGN.md's
-//! safety contract, and `config/default.toml` spells them all out.
+//! The `--config` TOML of llc-finger: `[law]`, the control crate's own
+//! [`FingerLlcConfig`] (gain of (4.58), gain of its null-space joint-limit task, damping of
+//! the regularized pseudoinverse (4.43)-(4.52)), and `[safety]`, the thresholds of the
+//! process (freshness bounds, start-up grace, joint range margin). Every field is optional;
+//! the defaults are [`FingerLlcConfig::default`] and those of docs/DESIGN.md's safety
+//! contract, and `config/default.toml` spells them all out.
 
 use std::path::Path;
 
 use handarm_control::llc::FingerLlcConfig;
-use handarm_control::pinv::Damping;
+use handarm_runtime::llc::{ConfigError, Freshness, load_config};
 use serde::Deserialize;
 
-use crate::LlcFingerError;
-
 /// llc-finger configuration (the same for every finger).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
-    /// gamma_H,llc of (4.58), 1/s (default 10.0).
-    pub gamma: f64,
-    /// gain k of the joint-limit secondary task q0_dot = -k grad H, rad^2/s (default 0.5).
-    pub limit_gain: f64,
-    /// damping of the regularized pseudoinverse (4.49), Fig. 4.8 (default k_max = 1e-4,
-    /// k_min = 1e-12, s_max = 0.01).
-    pub damping: Damping,
-    /// freshness bounds and validation thresholds.
+    /// The finger law.
+    pub law: FingerLlcConfig,
+    /// Freshness bounds and validation thresholds.
     pub safety: Safety,
 }
 
@@ -57,66 +51,47 @@ impl Default for Safety {
     }
 }
 
-impl Default for Config {
-    fn default() -> Self {
-        let law = FingerLlcConfig::default();
+impl From<&Safety> for Freshness {
+    fn from(s: &Safety) -> Self {
+        let ms = |v: u64| v * 1_000_000;
         Self {
-            gamma: law.gamma,
-            limit_gain: law.limit_gain,
-            damping: law.damping,
-            safety: Safety::default(),
+            joint_state_max_age_ns: ms(s.joint_state_max_age_ms),
+            goal_max_age_ns: ms(s.tip_ref_max_age_ms),
+            startup_grace_ns: ms(s.startup_grace_ms),
         }
     }
 }
 
 impl Config {
     /// Parses and checks a config text; `origin` names it in errors.
-    pub fn from_toml(text: &str, origin: &str) -> Result<Self, LlcFingerError> {
-        let c: Config = toml::from_str(text).map_err(|source| LlcFingerError::ConfigParse {
-            origin: origin.to_owned(),
-            source,
-        })?;
-        c.check(origin)?;
-        Ok(c)
-    }
-
-    /// Reads `path`, or the defaults when `None`.
-    pub fn load(path: Option<&Path>) -> Result<Self, LlcFingerError> {
-        let Some(path) = path else {
-            return Ok(Self::default());
-        };
-        let text = std::fs::read_to_string(path).map_err(|source| LlcFingerError::ConfigRead {
-            file: path.to_owned(),
-            source,
-        })?;
-        Self::from_toml(&text, &path.display().to_string())
-    }
-
-    fn check(&self, origin: &str) -> Result<(), LlcFingerError> {
-        let bad = |field: &'static str| {
-            Err(LlcFingerError::ConfigValue {
+    pub fn from_toml(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let c: Self = toml::from_str(text).map_err(|e| ConfigError::parse(origin, e))?;
+        let zero = [
+            (
+                "safety.joint_state_max_age_ms",
+                c.safety.joint_state_max_age_ms,
+            ),
+            ("safety.tip_ref_max_age_ms", c.safety.tip_ref_max_age_ms),
+        ];
+        match zero.into_iter().find(|(_, v)| *v == 0) {
+            Some((field, _)) => Err(ConfigError::Value {
                 origin: origin.to_owned(),
                 field,
                 value: "0".to_owned(),
                 reason: "must be > 0",
-            })
-        };
-        if self.safety.joint_state_max_age_ms == 0 {
-            return bad("safety.joint_state_max_age_ms");
+            }),
+            None => Ok(c),
         }
-        if self.safety.tip_ref_max_age_ms == 0 {
-            return bad("safety.tip_ref_max_age_ms");
-        }
-        Ok(())
+    }
+
+    /// Reads `path`, or the defaults when `None`.
+    pub fn load(path: Option<&Path>) -> Result<Self, ConfigError> {
+        load_config(path, Self::from_toml)
     }
 
     /// The finger law's configuration.
     pub fn law(&self) -> FingerLlcConfig {
-        FingerLlcConfig {
-            gamma: self.gamma,
-            damping: self.damping,
-            limit_gain: self.limit_gain,
-        }
+        self.law
     }
 }
 
@@ -128,22 +103,24 @@ mod tests {
     #[test]
     fn every_shipped_config_parses() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("config");
-        let mut n = 0;
-        for e in std::fs::read_dir(&dir).unwrap() {
-            let p = e.unwrap().path();
-            if p.extension().is_some_and(|x| x == "toml") {
-                let c = Config::load(Some(&p)).unwrap_or_else(|e| panic!("{}: {e:?}", p.display()));
-                if p.file_name().is_some_and(|f| f == "default.toml") {
-                    assert_eq!(
-                        c,
-                        Config::default(),
-                        "default.toml must spell out the defaults"
-                    );
-                }
-                n += 1;
-            }
+        let files: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .collect();
+        assert!(
+            !files.is_empty(),
+            "no config file shipped in {}",
+            dir.display()
+        );
+        for p in &files {
+            let c = Config::load(Some(p)).unwrap_or_else(|e| panic!("{}: {e:?}", p.display()));
+            let default = p.file_name().is_some_and(|f| f == "default.toml");
+            assert!(
+                !default || c == Config::default(),
+                "default.toml must spell out the defaults"
+            );
         }
-        assert!(n >= 1, "no config file shipped in {}", dir.display());
     }
 
     #[test]
@@ -153,15 +130,19 @@ mod tests {
 
     #[test]
     fn unknown_fields_and_bad_values_are_refused() {
-        let e = Config::from_toml("limit_gian = 3.0", "x.toml").unwrap_err();
-        assert!(matches!(e, LlcFingerError::ConfigParse { .. }), "{e:?}");
-        let e = Config::from_toml("[damping]\nfoo = 1", "x.toml").unwrap_err();
-        assert!(matches!(e, LlcFingerError::ConfigParse { .. }), "{e:?}");
+        let e = Config::from_toml("[law]\nlimit_gian = 3.0", "x.toml").unwrap_err();
+        assert!(matches!(e, ConfigError::Parse { .. }), "{e:?}");
+        let e = Config::from_toml("[law.damping]\nfoo = 1", "x.toml").unwrap_err();
+        assert!(matches!(e, ConfigError::Parse { .. }), "{e:?}");
         let e = Config::from_toml("[safety]\ntip_ref_max_age_ms = 0", "x.toml").unwrap_err();
         assert!(e.to_string().contains("safety.tip_ref_max_age_ms"), "{e}");
-        let c = Config::from_toml("limit_gain = 0.0\n[safety]\nstartup_grace_ms = 5", "x").unwrap();
-        assert_eq!(c.limit_gain, 0.0);
+        let c = Config::from_toml(
+            "[law]\nlimit_gain = 0.0\n[safety]\nstartup_grace_ms = 5",
+            "x",
+        )
+        .unwrap();
+        assert_eq!(c.law.limit_gain, 0.0);
         assert_eq!(c.safety.startup_grace_ms, 5);
-        assert_eq!(c.gamma, FingerLlcConfig::default().gamma);
+        assert_eq!(c.law.gamma, FingerLlcConfig::default().gamma);
     }
 }

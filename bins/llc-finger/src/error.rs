@@ -1,42 +1,14 @@
 //! The one error enum of the llc-finger crate.
 
-use std::path::PathBuf;
+use handarm_runtime::llc::ConfigError;
 
 /// Everything that stops llc-finger from starting or running. Cycle-level faults (stale or
 /// invalid inputs, a failing law) never end up here: they latch SAFE instead.
 #[derive(Debug, thiserror::Error)]
 pub enum LlcFingerError {
-    /// The `--config` file cannot be read.
-    #[error("cannot read config file {file}")]
-    ConfigRead {
-        /// The file.
-        file: PathBuf,
-        /// The I/O error.
-        #[source]
-        source: std::io::Error,
-    },
-    /// The `--config` file is not valid TOML or does not match the schema (unknown field,
-    /// wrong type).
-    #[error("config {origin}: invalid")]
-    ConfigParse {
-        /// File name, or `<string>`.
-        origin: String,
-        /// The TOML decoder's error (names the line and the field).
-        #[source]
-        source: toml::de::Error,
-    },
-    /// A config value is out of range.
-    #[error("config {origin}: field `{field}` = {value}: {reason}")]
-    ConfigValue {
-        /// File name, or `<string>`.
-        origin: String,
-        /// Dotted path of the field, e.g. `safety.joint_state_max_age_ms`.
-        field: &'static str,
-        /// The value as read.
-        value: String,
-        /// What is wrong with it.
-        reason: &'static str,
-    },
+    /// The `--config` file cannot be read, decoded, or has a value out of range.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
     /// `--finger` names no finger of the robot description.
     #[error("finger index {finger} out of range (the hand has {fingers} fingers)")]
     Finger {

@@ -21,9 +21,9 @@ use nalgebra::{SMatrix, SVector, Vector3};
 use crate::{Config, LlcFingerError};
 
 /// Input index of `finger/<i>/joint_state` (bit 0 of `stale_mask`, `safe_input` 0).
-pub const JOINT_STATE: u32 = 0;
+pub const JOINT_STATE: u32 = handarm_runtime::llc::JOINT_STATE;
 /// Input index of `finger/<i>/tip_ref` (bit 1 of `stale_mask`, `safe_input` 1).
-pub const TIP_REF: u32 = 1;
+pub const TIP_REF: u32 = handarm_runtime::llc::GOAL;
 
 /// Joint vector of one finger.
 pub type FingerVector = SVector<f64, FINGER_JOINTS>;

@@ -16,8 +16,8 @@
 //!   position limits; every clamped command is counted (`Health::count_clamps`).
 //!
 //! Modules: [`config`] (the `--config` TOML), [`law`] (the pure cycle, unit-tested in a
-//! kinematic loop), [`LlcFinger`] (ports + the cycle the runtime calls), [`run`] (what
-//! `main` does).
+//! kinematic loop), [`LlcFinger`] (the runtime's LLC shell over [`FingerCore`]: ports + the
+//! cycle the runtime calls), [`run`] (what `main` does).
 
 pub mod config;
 mod error;
@@ -27,10 +27,8 @@ use std::path::PathBuf;
 
 use handarm_model::HandArm;
 use handarm_msgs::{FingerJointState, FingerJointVelRef, FingertipRef, FingertipState, Header};
-use handarm_runtime::{
-    Args, Flow, Health, Input, InputKind, Process, Publisher, RunSummary, Runtime, RuntimeError,
-    Tick,
-};
+use handarm_runtime::llc::{LlcShell, LlcTask, LlcTopics, run_llc};
+use handarm_runtime::{Args, Health, InputKind, RunSummary};
 
 pub use config::{Config, Safety};
 pub use error::LlcFingerError;
@@ -68,91 +66,66 @@ pub struct Cli {
     pub config: Option<PathBuf>,
 }
 
-/// The ports and law of finger i: [`LlcFinger::cycle`] is the function the runtime runs.
-#[derive(Debug)]
-pub struct LlcFinger {
-    core: FingerCore,
-    joints: Input<FingerJointState>,
-    tip_ref: Input<FingertipRef>,
-    vel_ref: Publisher<FingerJointVelRef>,
-    tip_state: Publisher<FingertipState>,
-    last: Option<FingerOutputs>,
-}
+/// The ports and law of finger i: [`LlcShell::cycle`] is the function the runtime runs. It
+/// reads `finger/<i>/joint_state` and `finger/<i>/tip_ref`, and publishes
+/// `finger/<i>/joint_vel_ref` (always: zero when holding or SAFE) and `finger/<i>/tip_state`
+/// (when the joint state is valid).
+pub type LlcFinger = LlcShell<FingerCore>;
 
-impl LlcFinger {
-    /// Opens the ports of finger `core.finger()` on `rt` with the freshness bounds and
-    /// start-up grace of `safety`.
-    pub fn new(rt: &Runtime, core: FingerCore, safety: &Safety) -> Result<Self, RuntimeError> {
-        let names = rt.names();
-        let i = core.finger();
-        let ms = 1_000_000;
-        let grace = safety.startup_grace_ms * ms;
-        let js =
-            rt.subscriber::<FingerJointState>(&names.finger_joint_state(i), InputKind::Peer)?;
-        let tr = rt.subscriber::<FingertipRef>(&names.finger_tip_ref(i), InputKind::Peer)?;
-        Ok(Self {
-            joints: Input::new(js, JOINT_STATE, safety.joint_state_max_age_ms * ms)
-                .with_startup_grace(grace),
-            tip_ref: Input::new(tr, TIP_REF, safety.tip_ref_max_age_ms * ms)
-                .with_startup_grace(grace),
-            vel_ref: rt.publisher::<FingerJointVelRef>(&names.finger_joint_vel_ref(i))?,
-            tip_state: rt.publisher::<FingertipState>(&names.finger_tip_state(i))?,
-            core,
-            last: None,
-        })
-    }
+impl LlcTask for FingerCore {
+    type JointState = FingerJointState;
+    type Goal = FingertipRef;
+    type Command = FingerJointVelRef;
+    type State = FingertipState;
+    type Outputs = FingerOutputs;
 
-    /// One cycle: read the guarded inputs, run the law, publish `finger/<i>/joint_vel_ref`
-    /// (always: zero when holding or SAFE) and `finger/<i>/tip_state` (when the joint state
-    /// is valid).
-    pub fn cycle(&mut self, tick: &Tick, health: &mut Health) -> Result<Flow, RuntimeError> {
-        let inputs = FingerInputs {
-            joints: self.joints.read(tick, health)?.copied(),
-            tip_ref: self.tip_ref.read(tick, health)?.copied(),
-        };
-        let out = self.core.step(&inputs, tick.dt_s(), health);
-        if out.clamped {
-            health.count_clamps(1);
+    fn topics(&self, names: &handarm_msgs::ServiceNames) -> LlcTopics {
+        let i = self.finger();
+        LlcTopics {
+            joint_state: names.finger_joint_state(i),
+            joint_state_kind: InputKind::Peer,
+            goal: names.finger_tip_ref(i),
+            command: names.finger_joint_vel_ref(i),
+            state: names.finger_tip_state(i),
         }
-        let i = self.core.finger() as u32;
-        self.vel_ref.publish_at(
-            tick,
-            FingerJointVelRef::new(Header::default(), i, &out.vel_ref),
-        )?;
-        if let Some(tip) = &out.tip {
-            self.tip_state
-                .publish_at(tick, FingertipState::new(Header::default(), i, tip))?;
-        }
-        self.last = Some(out);
-        Ok(Flow::Continue)
     }
 
-    /// The outputs of the last cycle.
-    pub fn last(&self) -> Option<&FingerOutputs> {
-        self.last.as_ref()
+    fn step(
+        &self,
+        joints: Option<FingerJointState>,
+        tip_ref: Option<FingertipRef>,
+        dt_s: f64,
+        health: &mut Health,
+    ) -> FingerOutputs {
+        FingerCore::step(self, &FingerInputs { joints, tip_ref }, dt_s, health)
     }
 
-    /// The law and model part.
-    pub fn core(&self) -> &FingerCore {
-        &self.core
+    fn command(&self, out: &FingerOutputs) -> FingerJointVelRef {
+        FingerJointVelRef::new(Header::default(), self.finger() as u32, &out.vel_ref)
+    }
+
+    fn state(&self, out: &FingerOutputs) -> Option<FingertipState> {
+        let i = self.finger() as u32;
+        out.tip
+            .as_ref()
+            .map(|tip| FingertipState::new(Header::default(), i, tip))
+    }
+
+    fn clamped(&self, out: &FingerOutputs) -> bool {
+        out.clamped
     }
 }
 
 /// What `main` does: load config and robot, join the domain as `llc-finger-<i>`, run until
 /// SIGINT/SIGTERM (or the lockstep master leaves).
 pub fn run(cli: &Cli) -> Result<RunSummary, LlcFingerError> {
-    handarm_runtime::init_tracing(cli.rt.log_format)?;
     let finger = usize::from(cli.finger);
-    let config = Config::load(cli.config.as_deref())?;
-    let model = HandArm::load(&cli.robot_urdf, &cli.robot_tendons)?;
-    let core = FingerCore::new(&model, finger, &config)?;
-    let mut process = Process::new(&process_name(finger), &cli.rt)?;
-    let mut llc = LlcFinger::new(process.runtime(), core, &config.safety)?;
-    let rate = cli.rt.rate_or(DEFAULT_RATE_HZ);
-    tracing::info!(finger, rate_hz = rate, clock = ?cli.rt.clock, domain = %cli.rt.domain, "llc-finger running");
-    let summary = process.run(rate, |tick, health| llc.cycle(tick, health))?;
-    tracing::info!(finger, cycles = summary.cycles, safe = ?summary.safe, "llc-finger stopped");
-    Ok(summary)
+    run_llc(&process_name(finger), &cli.rt, DEFAULT_RATE_HZ, || {
+        let config = Config::load(cli.config.as_deref())?;
+        let model = HandArm::load(&cli.robot_urdf, &cli.robot_tendons)?;
+        let core = FingerCore::new(&model, finger, &config)?;
+        Ok((core, (&config.safety).into()))
+    })
 }
 
 #[cfg(test)]
@@ -161,7 +134,7 @@ mod tests {
     //! chosen stamps, calls [`LlcFinger::cycle`] with hand-made ticks and reads the outputs.
     use super::*;
     use handarm_msgs::codes::SafeReason;
-    use handarm_runtime::{ClockMode, Subscriber};
+    use handarm_runtime::{ClockMode, Flow, Publisher, Runtime, Subscriber, Tick};
     use handarm_testkit::process::unique_domain;
     use nalgebra::Vector3;
 

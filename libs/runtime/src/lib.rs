@@ -35,6 +35,7 @@ mod clock;
 mod domain_lock;
 mod doorbell;
 mod error;
+pub mod llc;
 mod lockstep;
 mod logging;
 mod node;

@@ -311,7 +311,7 @@ fn estop_latches_safe_and_zero_commands() {
 fn a_bad_config_fails_at_start_naming_the_problem() {
     let d = unique_domain("armcfg");
     let cfg = std::env::temp_dir().join(format!("{d}.toml"));
-    std::fs::write(&cfg, "gamma = 5.0\nsafty = 1\n").unwrap();
+    std::fs::write(&cfg, "[law]\ngamma = 5.0\n[safty]\n").unwrap();
     let out = std::process::Command::new(EXE)
         .args(["--domain", &d, "--config", &cfg.display().to_string()])
         .output()
