@@ -33,7 +33,7 @@
 
 use nalgebra::{SMatrix, SVector, Vector4};
 
-use crate::lanes::{F4, LANES, wide_lanes_available};
+use crate::lanes::{F64x4, LANES, lane_dispatch, wide_lanes_available};
 
 /// Motor model at the output shaft.
 #[derive(Debug, Clone, PartialEq)]
@@ -222,18 +222,18 @@ impl FingerDrive {
 #[derive(Debug, Clone)]
 pub struct DriveLanes {
     /// `A[r][c]`, `B[r][c]`, stiffness and pretension of tendon `r`, per finger
-    a: [[F4; 4]; 6],
-    b: [[F4; 5]; 6],
-    k: [F4; 6],
-    f0: [F4; 6],
-    inertia: F4,
-    stall: F4,
-    coulomb: F4,
+    a: [[F64x4; 4]; 6],
+    b: [[F64x4; 5]; 6],
+    k: [F64x4; 6],
+    f0: [F64x4; 6],
+    inertia: F64x4,
+    stall: F64x4,
+    coulomb: F64x4,
     /// `1 / v` of the Coulomb regularization, and `c / v`
-    inv_v: F4,
-    c_over_v: F4,
+    inv_v: F64x4,
+    c_over_v: F64x4,
     /// the speed-proportional motor torque slope `tau_stall / w0 + b`
-    back: F4,
+    back: F64x4,
     substeps: u32,
     wide: bool,
 }
@@ -243,7 +243,7 @@ impl DriveLanes {
     /// them needs ([`FingerDrive::motor_substeps`]): more substeps than a drive needs only
     /// refine its implicit motor step.
     pub fn new(drives: &[FingerDrive; LANES]) -> Self {
-        let lane = |f: &dyn Fn(&FingerDrive) -> f64| F4::from_fn(|l| f(&drives[l]));
+        let lane = |f: &dyn Fn(&FingerDrive) -> f64| F64x4::from_fn(|l| f(&drives[l]));
         Self {
             a: std::array::from_fn(|r| std::array::from_fn(|c| lane(&|d| d.tendons.a[(r, c)]))),
             b: std::array::from_fn(|r| std::array::from_fn(|c| lane(&|d| d.tendons.b[(r, c)]))),
@@ -267,14 +267,14 @@ impl DriveLanes {
 
     /// (4.65) for the four fingers at joint angles `q[f][j]` and motor angles `alpha[f]`.
     #[inline(always)]
-    fn tensions(&self, q: &[F4; 4], alpha: &[F4; 5]) -> [F4; 6] {
-        let mut f = [F4::default(); 6];
+    fn tensions(&self, q: &[F64x4; 4], alpha: &[F64x4; 5]) -> [F64x4; 6] {
+        let mut f = [F64x4::default(); 6];
         for r in 0..6 {
-            let mut aq = F4::default();
+            let mut aq = F64x4::default();
             for c in 0..4 {
                 aq = aq + self.a[r][c] * q[c];
             }
-            let mut ba = F4::default();
+            let mut ba = F64x4::default();
             for c in 0..5 {
                 ba = ba + self.b[r][c] * alpha[c];
             }
@@ -283,113 +283,82 @@ impl DriveLanes {
         f
     }
 
-    /// [`FingerDrive::joint_torques`] of the four drives: the tensions at the finger joint
-    /// angles `q` (finger `f`'s at `q[4 f..4 f + 4]`) into each drive, and `-A^T f` added
-    /// to `tau` (same layout).
-    pub fn joint_torques(&self, drives: &mut [FingerDrive; LANES], q: &[f64], tau: &mut [f64]) {
-        #[cfg(target_arch = "x86_64")]
-        if self.wide {
-            // SAFETY: `wide` is only set when the CPU has AVX2 and FMA
-            return unsafe { self.joint_torques_wide(drives, q, tau) };
-        }
-        self.joint_torques_lanes(drives, q, tau);
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    fn joint_torques_wide(&self, drives: &mut [FingerDrive; LANES], q: &[f64], tau: &mut [f64]) {
-        self.joint_torques_lanes(drives, q, tau);
-    }
-
-    #[inline(always)]
-    fn joint_torques_lanes(&self, drives: &mut [FingerDrive; LANES], q: &[f64], tau: &mut [f64]) {
-        let ql: [F4; 4] = std::array::from_fn(|j| F4::from_fn(|f| q[4 * f + j]));
-        let al: [F4; 5] = std::array::from_fn(|m| F4::from_fn(|f| drives[f].alpha[m]));
-        let t = self.tensions(&ql, &al);
-        for j in 0..4 {
-            let mut x = F4::default();
-            for r in 0..6 {
-                x = x + self.a[r][j] * t[r];
-            }
-            for f in 0..LANES {
-                tau[4 * f + j] -= x.0[f];
-            }
-        }
-        for (f, d) in drives.iter_mut().enumerate() {
-            for r in 0..6 {
-                d.tension[r] = t[r].0[f];
-            }
-        }
-    }
-
-    /// [`FingerDrive::step_motors`] of the four drives under duties `u[f]`, the joints at
-    /// `q` (as in [`DriveLanes::joint_torques`]).
-    pub fn step_motors(
-        &self,
-        drives: &mut [FingerDrive; LANES],
-        u: &[[f64; 5]; LANES],
-        q: &[f64],
-        dt: f64,
-    ) {
-        #[cfg(target_arch = "x86_64")]
-        if self.wide {
-            // SAFETY: `wide` is only set when the CPU has AVX2 and FMA
-            return unsafe { self.step_motors_wide(drives, u, q, dt) };
-        }
-        self.step_motors_lanes(drives, u, q, dt);
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    fn step_motors_wide(
-        &self,
-        drives: &mut [FingerDrive; LANES],
-        u: &[[f64; 5]; LANES],
-        q: &[f64],
-        dt: f64,
-    ) {
-        self.step_motors_lanes(drives, u, q, dt);
-    }
-
-    #[inline(always)]
-    fn step_motors_lanes(
-        &self,
-        drives: &mut [FingerDrive; LANES],
-        u: &[[f64; 5]; LANES],
-        q: &[f64],
-        dt: f64,
-    ) {
-        let ql: [F4; 4] = std::array::from_fn(|j| F4::from_fn(|f| q[4 * f + j]));
-        let mut al: [F4; 5] = std::array::from_fn(|m| F4::from_fn(|f| drives[f].alpha[m]));
-        let mut wl: [F4; 5] = std::array::from_fn(|m| F4::from_fn(|f| drives[f].alpha_d[m]));
-        let duty: [F4; 5] = std::array::from_fn(|m| F4::from_fn(|f| clamp_duty(u[f][m])));
-        let h = F4::splat(dt / f64::from(self.substeps));
-        let one = F4::splat(1.0);
-        for _ in 0..self.substeps {
+    lane_dispatch! {
+        /// [`FingerDrive::joint_torques`] of the four drives: the tensions at the finger joint
+        /// angles `q` (finger `f`'s at `q[4 f..4 f + 4]`) into each drive, and `-A^T f` added
+        /// to `tau` (same layout).
+        pub fn joint_torques / joint_torques_wide / joint_torques_lanes(
+            &self,
+            drives: &mut [FingerDrive; LANES],
+            q: &[f64],
+            tau: &mut [f64],
+        ) {
+            let ql: [F64x4; 4] = std::array::from_fn(|j| F64x4::from_fn(|f| q[4 * f + j]));
+            let al: [F64x4; 5] = std::array::from_fn(|m| F64x4::from_fn(|f| drives[f].alpha[m]));
             let t = self.tensions(&ql, &al);
-            for m in 0..5 {
-                let mut tau_t = F4::default();
+            for j in 0..4 {
+                let mut x = F64x4::default();
                 for r in 0..6 {
-                    tau_t = tau_t + self.b[r][m] * t[r];
+                    x = x + self.a[r][j] * t[r];
                 }
-                let w = wl[m];
-                // smooth sign and its slope, as `dynamics::smooth_sign`
-                let x = w * self.inv_v;
-                let rr = one / (one + x * x).sqrt();
-                let (th, slope) = (x * rr, rr * rr * rr);
-                let c_slope = self.c_over_v * slope;
-                let drive = self.stall * duty[m];
-                let num = self.inertia * w + h * (drive + tau_t - self.coulomb * th + c_slope * w);
-                let w_new = num / (self.inertia + h * (self.back + c_slope));
-                let w_new = F4::from_fn(|l| flush_subnormal(w_new.0[l]));
-                wl[m] = w_new;
-                al[m] = al[m] + h * w_new;
+                for f in 0..LANES {
+                    tau[4 * f + j] -= x.0[f];
+                }
+            }
+            for (f, d) in drives.iter_mut().enumerate() {
+                for r in 0..6 {
+                    d.tension[r] = t[r].0[f];
+                }
             }
         }
-        for (f, d) in drives.iter_mut().enumerate() {
-            for m in 0..5 {
-                d.alpha[m] = al[m].0[f];
-                d.alpha_d[m] = wl[m].0[f];
+    }
+
+    lane_dispatch! {
+        /// [`FingerDrive::step_motors`] of the four drives under duties `u[f]`, the joints at
+        /// `q` (as in [`DriveLanes::joint_torques`]).
+        pub fn step_motors / step_motors_wide / step_motors_lanes(
+            &self,
+            drives: &mut [FingerDrive; LANES],
+            u: &[[f64; 5]; LANES],
+            q: &[f64],
+            dt: f64,
+        ) {
+            let ql: [F64x4; 4] = std::array::from_fn(|j| F64x4::from_fn(|f| q[4 * f + j]));
+            let mut al: [F64x4; 5] =
+                std::array::from_fn(|m| F64x4::from_fn(|f| drives[f].alpha[m]));
+            let mut wl: [F64x4; 5] =
+                std::array::from_fn(|m| F64x4::from_fn(|f| drives[f].alpha_d[m]));
+            let duty: [F64x4; 5] =
+                std::array::from_fn(|m| F64x4::from_fn(|f| clamp_duty(u[f][m])));
+            let h = F64x4::splat(dt / f64::from(self.substeps));
+            let one = F64x4::splat(1.0);
+            for _ in 0..self.substeps {
+                let t = self.tensions(&ql, &al);
+                for m in 0..5 {
+                    let mut tau_t = F64x4::default();
+                    for r in 0..6 {
+                        tau_t = tau_t + self.b[r][m] * t[r];
+                    }
+                    let w = wl[m];
+                    // smooth sign and its slope, as `dynamics::smooth_sign`
+                    let x = w * self.inv_v;
+                    let rr = one / (one + x * x).sqrt();
+                    let (th, slope) = (x * rr, rr * rr * rr);
+                    let c_slope = self.c_over_v * slope;
+                    let drive = self.stall * duty[m];
+                    let num =
+                        self.inertia * w + h * (drive + tau_t - self.coulomb * th + c_slope * w);
+                    let w_new = num / (self.inertia + h * (self.back + c_slope));
+                    let w_new = F64x4::from_fn(|l| flush_subnormal(w_new.0[l]));
+                    wl[m] = w_new;
+                    al[m] = al[m] + h * w_new;
+                }
+            }
+            for (f, d) in drives.iter_mut().enumerate() {
+                for m in 0..5 {
+                    d.alpha[m] = al[m].0[f];
+                    d.alpha_d[m] = wl[m].0[f];
+                }
             }
         }
     }

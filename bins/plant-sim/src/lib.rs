@@ -11,10 +11,12 @@
 //! factorization, integrator), [`hand_tree`] (mass matrix, bias and factorization of the
 //! hand-arm tree, the four fingers in SIMD lanes: what the plant runs), [`fast_tree`] (the
 //! same for any revolute tree, the reference it is tested against),
-//! [`finger`] (motors and tendons, (4.60)-(4.65)), [`servo`] (the PUMA velocity servo),
+//! [`finger`] (motors and tendons, (4.60)-(4.65)), `lanes` (the four fingers' lane algebra
+//! and the choice of its AVX2 or portable copy), [`servo`] (the PUMA velocity servo),
 //! [`object`] (the box (2.9), table and support), [`contact`] (fingertip contacts,
 //! (2.108)-(2.119)), [`scene`] (scene files), [`noise`] (seeded sensor noise), [`process`]
-//! (the `plant-sim` process: topics, both clock modes, watchdogs, `plant-sim.json`).
+//! (the `plant-sim` process: command line, topics, both clock modes, watchdogs,
+//! `plant-sim.json`, one module each).
 
 // Index loops over joints, tendons and motors read like the equations they implement.
 #![allow(clippy::needless_range_loop)]

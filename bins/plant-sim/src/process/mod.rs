@@ -1,0 +1,98 @@
+//! The `plant-sim` process around the [`Plant`]: command line, topics, both clock modes, the
+//! actuator watchdogs, and the run summary `plant-sim.json` (docs/DESIGN.md, "Run
+//! summaries and verdicts").
+//!
+//! Each tick k (the scene's `[sim] tick_hz`, 1 kHz; 10 integration steps of 0.1 ms each):
+//! 1. publish `arm/joint_state`, `hw/finger/<i>/sensors` and `sim/truth`, stamped t_k;
+//! 2. lockstep: [`LockstepMaster::step`] publishes `sim/clock` k and waits for the acks of
+//!    the participants due at k (a missing ack within `--lockstep-timeout-ms` is a fault
+//!    naming them); real-time: the loop runs on absolute deadlines ([`Process::run`]);
+//! 3. read `arm/joint_vel_ref`, `hw/finger/<i>/motor_cmd` (stamped at or before t_k: the
+//!    commands computed from the sensors of t_k) and `task/state` (only `grasp_closed`, as
+//!    [`PlantInputs::open`]);
+//! 4. integrate to t_(k+1) (lockstep), or to the wall-clock time (real-time: at most
+//!    [`MAX_CATCHUP_TICKS`] per cycle; the rest is dropped and counted, so an overloaded
+//!    machine slows the simulation down instead of spiralling).
+//!
+//! Watchdogs ([`CommandWatch`]): a command older than [`COMMAND_MAX_AGE_NS`], never received,
+//! or with a NaN/Inf is not applied: the PUMA servo is commanded zero joint velocity and the
+//! finger motors zero duty, as amplifiers with a watchdog would. plant-sim is the world: it
+//! never goes SAFE; stale commands are counted and logged once per transition.
+//!
+//! End of a run (orderly: SIGINT/SIGTERM, `--duration` reached, every lockstep participant
+//! gone): `<run-dir>/plant-sim.json` ([`RunSummary`]). When `task/state` reports the task
+//! `Done` (or `Failed`) the simulation freezes at that tick (no more ticks, no more
+//! integration) until the launcher stops it, so that the summary does not depend on how
+//! fast the other processes are stopped: two lockstep runs give identical bytes.
+//!
+//! Frames: the scene's world frame (z up); with the thesis scene it is the arm base frame
+//! (frame 0).
+//!
+//! Modules, one concern each: `cli` (the command line and the checked set-up), `watchdog`
+//! (the command watchdog), `summary` (the run's extremes and `plant-sim.json`), `connected`
+//! (the plant on its topics: one tick's publish, read, advance), `lockstep` and `realtime`
+//! (the two run loops).
+//!
+//! [`Plant`]: crate::Plant
+//! [`PlantInputs::open`]: crate::PlantInputs::open
+//! [`LockstepMaster::step`]: handarm_runtime::LockstepMaster::step
+
+mod cli;
+mod connected;
+mod lockstep;
+mod realtime;
+mod summary;
+mod watchdog;
+
+use handarm_runtime::{ClockMode, Process};
+
+pub use cli::{COMMAND_MAX_AGE_NS, Cli, POWER_ON_TIMEOUT_NS, Setup};
+pub use connected::ConnectedPlant;
+pub use realtime::MAX_CATCHUP_TICKS;
+pub use summary::{PoseJson, RunExtremes, RunSummary, SUMMARY_FILE, support_target, write_summary};
+pub use watchdog::{CommandWatch, Verdict};
+
+use crate::PlantError;
+
+/// Process name: `status/plant-sim`, logs.
+pub const PROCESS_NAME: &str = "plant-sim";
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EndReason {
+    /// SIGINT/SIGTERM.
+    Signal,
+    /// `--duration` reached.
+    Duration,
+    /// Every lockstep participant said bye.
+    ParticipantsLeft,
+}
+
+/// Runs the `plant-sim` process until an orderly stop; writes `plant-sim.json` into
+/// `--run-dir`. A lockstep fault (a participant not acking in time) is an error naming it.
+pub fn run(cli: &Cli) -> Result<EndReason, PlantError> {
+    let setup = Setup::load(cli)?;
+    handarm_runtime::init_tracing(cli.rt.log_format)?;
+    let mut p = Process::new(PROCESS_NAME, &cli.rt)?;
+    let mut world = ConnectedPlant::new(&setup, p.runtime())?;
+    let end = match cli.rt.clock {
+        ClockMode::Lockstep => lockstep::run(cli, &setup, &mut p, &mut world)?,
+        ClockMode::Realtime => realtime::run(&setup, &mut p, &mut world)?,
+    };
+    for w in world.watches() {
+        if w.bad_ticks() > 0 {
+            tracing::info!(
+                input = w.name(),
+                ticks_not_applied = w.bad_ticks(),
+                non_finite = w.non_finite(),
+                transitions = w.transitions(),
+                "command watchdog"
+            );
+        }
+    }
+    if let Some(dir) = &cli.run_dir {
+        let path = write_summary(dir, &world.summary())?;
+        tracing::info!(path = %path.display(), "run summary written");
+    }
+    Ok(end)
+}
