@@ -152,6 +152,37 @@ wire_code! {
     }
 }
 
+impl TaskPhase {
+    /// The kind's name, as task files, summaries and reports write it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            TaskPhase::Approach => "approach",
+            TaskPhase::Close => "close",
+            TaskPhase::Manipulate => "manipulate",
+            TaskPhase::Place => "place",
+            TaskPhase::Release => "release",
+            TaskPhase::Home => "home",
+            TaskPhase::Done => "done",
+            TaskPhase::Failed => "failed",
+        }
+    }
+
+    /// Whether hand and arm move the grasped object together in phases of this kind (4.32).
+    pub const fn is_coordinated(self) -> bool {
+        matches!(self, TaskPhase::Manipulate | TaskPhase::Place)
+    }
+
+    /// Whether the task is over (every phase completed, or failed).
+    pub const fn is_end(self) -> bool {
+        matches!(self, TaskPhase::Done | TaskPhase::Failed)
+    }
+
+    /// The name of a wire code, "?" for a code no kind has.
+    pub fn name_of(code: u32) -> &'static str {
+        TaskPhase::try_from(code).map_or("?", TaskPhase::name)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -177,6 +208,16 @@ mod tests {
         round_trip(EstopCause::ALL);
         round_trip(ClockModeCode::ALL);
         round_trip(TaskPhase::ALL);
+        let names: Vec<&str> = TaskPhase::ALL.iter().map(|p| p.name()).collect();
+        let mut unique = names.clone();
+        unique.sort();
+        unique.dedup();
+        assert_eq!(
+            unique.len(),
+            names.len(),
+            "phase kind names are distinct: {names:?}"
+        );
+        assert_eq!(TaskPhase::name_of(0), "?");
         assert_eq!(
             SafeReason::try_from(42).unwrap_err().to_string(),
             "unknown SafeReason code 42"

@@ -50,16 +50,12 @@ pub mod codes {
     };
 }
 
-/// Number of joints of the PUMA 260 arm.
-pub const ARM_JOINTS: usize = 6;
-/// Number of fingers of the DIST-Hand.
-pub const FINGERS: usize = 4;
-/// Number of joints of one DIST-Hand finger.
-pub const FINGER_JOINTS: usize = 4;
-/// Number of motors of one DIST-Hand finger (motors 1-4 on tendons T1-T4, motor 5 on T5/T6).
-pub const FINGER_MOTORS: usize = 5;
-/// Number of tendons of one DIST-Hand finger.
-pub const FINGER_TENDONS: usize = 6;
+/// The robot's dimensions, from their one home (`handarm-dims`): the wire arrays are sized by
+/// them.
+pub use handarm_dims::{
+    ARM_JOINTS, FINGER_JOINTS, FINGER_MOTORS, FINGER_TENDONS, FINGERS, TREE_DOF, finger_joints,
+    tree_index,
+};
 
 /// Implemented by every payload: access to the common header, whatever the message.
 pub trait Stamped {

@@ -243,16 +243,9 @@ pub enum Phase {
 pub const PHASE_KINDS: &str = "approach, close, manipulate, place, release, home";
 
 impl Phase {
-    /// The kind as written in the file.
+    /// The kind as written in the file (the wire code's name).
     pub fn kind(&self) -> &'static str {
-        match self {
-            Phase::Approach(_) => "approach",
-            Phase::Close(_) => "close",
-            Phase::Manipulate(_) => "manipulate",
-            Phase::Place(_) => "place",
-            Phase::Release(_) => "release",
-            Phase::Home(_) => "home",
-        }
+        self.code().name()
     }
 
     /// The name (the kind if unnamed).
@@ -291,7 +284,7 @@ impl Phase {
 
     /// Whether hand and arm move the grasped object together (manipulate, place).
     pub fn coordinated(&self) -> bool {
-        matches!(self, Phase::Manipulate(_) | Phase::Place(_))
+        self.code().is_coordinated()
     }
 }
 

@@ -21,6 +21,7 @@
 //! Frames: world <0> is the scene's frame (z up); the tree's base is the arm base, placed
 //! in world by `arm.base_position`/`base_rpy`, so gravity is rotated into it.
 
+use handarm_dims::{ARM, ARM_JOINTS, FINGER_JOINTS, finger_joints, tree_index};
 use nalgebra::{
     DVector, Isometry3, Matrix3, SMatrix, SVector, Translation3, UnitQuaternion, Vector3, Vector4,
 };
@@ -38,7 +39,7 @@ use crate::scene::{Scene, SensorConfig};
 use crate::servo::ArmServo;
 
 /// Number of joints of the hand-arm tree: arm 6, then finger i at `6 + 4 i`.
-pub const DOF: usize = 22;
+pub use handarm_dims::TREE_DOF as DOF;
 
 /// Kinematic description of the hand-arm tree the plant needs for the fingertips.
 #[derive(Debug, Clone)]
@@ -260,7 +261,7 @@ impl Plant {
         let mut q0 = vec![0.0; DOF];
         q0[..6].copy_from_slice(&scene.arm.q0);
         for (i, qf) in scene.hand.q0.iter().enumerate() {
-            q0[6 + 4 * i..10 + 4 * i].copy_from_slice(qf);
+            q0[finger_joints(i)].copy_from_slice(qf);
         }
         for (j, lim) in kin.arm.limits().iter().enumerate() {
             if !lim.contains(q0[j]) {
@@ -274,11 +275,11 @@ impl Plant {
         }
         for (i, finger) in kin.fingers.iter().enumerate() {
             for (j, lim) in finger.limits().iter().enumerate() {
-                if !lim.contains(q0[6 + 4 * i + j]) {
+                if !lim.contains(q0[tree_index(i, j)]) {
                     return Err(PlantError::SceneValue {
                         origin: "scene".into(),
                         field: format!("hand.q0[{i}][{j}]"),
-                        value: format!("{}", q0[6 + 4 * i + j]),
+                        value: format!("{}", q0[tree_index(i, j)]),
                         reason: "outside the joint limits of the robot description",
                     });
                 }
@@ -311,7 +312,7 @@ impl Plant {
         }
         let joints = JointSpace::new(&dynamics, &q0, params);
         let drives = std::array::from_fn(|i| {
-            let q = Vector4::from_column_slice(&q0[6 + 4 * i..10 + 4 * i]);
+            let q = Vector4::from_column_slice(&q0[finger_joints(i)]);
             FingerDrive::new(tendons[i].clone(), motor.clone(), &q, dt)
         });
         let base = iso(&scene.arm.base_position, &scene.arm.base_rpy);
@@ -401,8 +402,7 @@ impl Plant {
         ja: &SMatrix<f64, 6, 6>,
         flange: &Vector3<f64>,
     ) -> (Vector3<f64>, SMatrix<f64, 6, 10>) {
-        let qf =
-            SVector::<f64, 4>::from_column_slice(&self.joints.q.as_slice()[6 + 4 * i..10 + 4 * i]);
+        let qf = SVector::<f64, 4>::from_column_slice(&self.joints.q.as_slice()[finger_joints(i)]);
         let (tip, jf) = self.kin.fingers[i].fk_jacobian(&qf);
         let p = (palm * tip).translation.vector;
         let rp: Matrix3<f64> = *palm.rotation.to_rotation_matrix().matrix();
@@ -449,7 +449,7 @@ impl Plant {
             qd.fixed_rows_mut::<6>(0)
                 .copy_from_slice(&self.joints.qd.as_slice()[..6]);
             qd.fixed_rows_mut::<4>(6)
-                .copy_from_slice(&self.joints.qd.as_slice()[6 + 4 * i..10 + 4 * i]);
+                .copy_from_slice(&self.joints.qd.as_slice()[finger_joints(i)]);
             let tw = jb * qd;
             let (_, v, w) = self.tip_motion(i);
             worst = worst.max((v - tw.fixed_rows::<3>(0)).amax());
@@ -463,12 +463,16 @@ impl Plant {
     /// joints (columns 0..6) and the finger's joints (6..10): column `j` is
     /// `(s_j x (p - o_j), s_j)`, (2.114), (2.116).
     fn tip_from_tree(&self, i: usize) -> (Vector3<f64>, SMatrix<f64, 6, 10>) {
-        let (r, o) = self.dynamics.frame(6 + 4 * i + 3);
+        let (r, o) = self.dynamics.frame(tree_index(i, FINGER_JOINTS - 1));
         let tip = self.kin.fingers[i].tip();
         let p = o + r * tip.translation.vector;
         let mut j = SMatrix::<f64, 6, 10>::zeros();
         for c in 0..10 {
-            let joint = if c < 6 { c } else { 6 + 4 * i + (c - 6) };
+            let joint = if c < ARM_JOINTS {
+                c
+            } else {
+                tree_index(i, c - ARM_JOINTS)
+            };
             let (s, oj) = self.dynamics.axis(joint);
             j.fixed_view_mut::<3, 1>(0, c)
                 .copy_from(&s.cross(&(p - oj)));
@@ -505,7 +509,7 @@ impl Plant {
     /// `w_pf` (2.116), from the distal body's pose and the spatial velocity the RNEA of
     /// the bias computed (`v = v_O + w x p`: `J qd` without forming `J`).
     fn tip_motion(&self, i: usize) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
-        let distal = 6 + 4 * i + 3;
+        let distal = tree_index(i, FINGER_JOINTS - 1);
         let (r, o) = self.dynamics.frame(distal);
         let p = o + r * self.kin.fingers[i].tip().translation.vector;
         let (w, v0) = self.dynamics.velocity(distal);
@@ -551,7 +555,7 @@ impl Plant {
                 // m_j = s_j . ((p - o_j) x F) = s_j . (p x F) + (o_j x s_j) . F
                 let fb = rb.transpose() * f;
                 let n = pb.cross(&fb);
-                let joints = (0..6).chain(6 + 4 * i..10 + 4 * i);
+                let joints = ARM.chain(finger_joints(i));
                 for c in joints {
                     let (s, o) = self.dynamics.axis(c);
                     self.tau[c] += s.dot(&n) + o.cross(&s).dot(&fb);
@@ -604,7 +608,7 @@ impl Plant {
             for j in 0..4 {
                 s.joint_angles[j] = measure(
                     &mut self.rng,
-                    self.joints.q.as_slice()[6 + 4 * i + j],
+                    self.joints.q.as_slice()[tree_index(i, j)],
                     c.joint_angle_noise,
                     c.joint_angle_quantum,
                 );
@@ -644,8 +648,8 @@ impl Plant {
     pub fn finger_state(&self, i: usize) -> ([f64; 4], [f64; 4]) {
         let mut q = [0.0; 4];
         let mut qd = [0.0; 4];
-        q.copy_from_slice(&self.joints.q.as_slice()[6 + 4 * i..10 + 4 * i]);
-        qd.copy_from_slice(&self.joints.qd.as_slice()[6 + 4 * i..10 + 4 * i]);
+        q.copy_from_slice(&self.joints.q.as_slice()[finger_joints(i)]);
+        qd.copy_from_slice(&self.joints.qd.as_slice()[finger_joints(i)]);
         (q, qd)
     }
 
@@ -734,7 +738,7 @@ impl Plant {
                 .dynamics
                 .potential_energy(&self.joints.q, &self.gravity_base);
         for (i, d) in self.drives.iter().enumerate() {
-            let q = Vector4::from_column_slice(&self.joints.q.as_slice()[6 + 4 * i..10 + 4 * i]);
+            let q = Vector4::from_column_slice(&self.joints.q.as_slice()[finger_joints(i)]);
             e += d.kinetic_energy() + d.elastic_energy(&q);
         }
         for (j, p) in self.joints.joints.iter().enumerate() {

@@ -18,7 +18,7 @@ use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use crate::RecorderError;
 
 /// Joint values of the whole tree (arm 6, then 4 fingers x 4).
-pub const DOF: usize = 22;
+pub use handarm_dims::TREE_DOF as DOF;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Motion {
@@ -177,6 +177,7 @@ impl FrameTree {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use handarm_dims::finger_joints;
     use handarm_model::{FINGER_NAMES, shipped_urdf};
     use nalgebra::{Vector4, Vector6};
 
@@ -196,7 +197,7 @@ mod tests {
         assert!((got.translation.vector - palm.translation.vector).norm() < 1e-9);
         assert!(got.rotation.angle_to(&palm.rotation) < 1e-9);
         for (i, name) in FINGER_NAMES.iter().enumerate() {
-            let qf = Vector4::from_column_slice(&q[6 + 4 * i..10 + 4 * i]);
+            let qf = Vector4::from_column_slice(&q[finger_joints(i)]);
             let tip = palm * model.fingers[i].fk(&qf);
             let got = tree.world_pose(&q, &format!("{name}_tip")).unwrap();
             assert!(

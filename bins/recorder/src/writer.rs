@@ -25,6 +25,7 @@
 //! simulated time down instead of growing without bound (and the file is complete when the
 //! launcher stops the recorder); real time never waits on the writer.
 
+use handarm_dims::tree_index;
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -653,7 +654,7 @@ impl State {
         match &r.msg {
             AnyMsg::ArmJointState(m) => self.q[..6].copy_from_slice(&m.q),
             AnyMsg::FingerSensors(m) if (m.finger as usize) < 4 => {
-                let o = 6 + 4 * m.finger as usize;
+                let o = tree_index(m.finger as usize, 0);
                 self.q[o..o + 4].copy_from_slice(&m.joint_angles);
             }
             // the truth comes after the sensors of the same tick (channel order): every joint

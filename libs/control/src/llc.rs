@@ -22,9 +22,9 @@ use crate::frames::transfer_jacobian;
 use crate::pinv::{Damping, RegularizedPinv, Weight};
 
 /// Number of arm joints (PUMA 260).
-pub const ARM_JOINTS: usize = 6;
+pub use handarm_dims::ARM_JOINTS;
 /// Number of joints of one finger (DIST-Hand).
-pub const FINGER_JOINTS: usize = 4;
+pub use handarm_dims::FINGER_JOINTS;
 
 /// Palm pose on the flange, tT_p of (4.55), as in TOML.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]

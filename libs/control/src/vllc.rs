@@ -38,11 +38,11 @@ use serde::{Deserialize, Serialize};
 use crate::ControlError;
 
 /// Number of finger joints.
-pub const JOINTS: usize = 4;
-/// Number of tendons of a finger.
-pub const TENDONS: usize = 6;
+pub use handarm_dims::FINGER_JOINTS as JOINTS;
 /// Number of motors of a finger.
-pub const MOTORS: usize = 5;
+pub use handarm_dims::FINGER_MOTORS as MOTORS;
+/// Number of tendons of a finger.
+pub use handarm_dims::FINGER_TENDONS as TENDONS;
 
 /// Joint vector of a finger (rad, or rad/s).
 pub type JointVector = SVector<f64, JOINTS>;

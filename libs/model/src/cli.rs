@@ -11,6 +11,7 @@
 //! fingertip contact point) or `all` (gravity/mass of the 22-DOF tree). Joints outside the chain
 //! stay at 0. `--json` prints JSON. Exit codes: 0 ok, 1 invalid description, 2 usage.
 
+use handarm_dims::{FINGER_JOINTS, tree_index};
 use std::ffi::OsString;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -293,7 +294,7 @@ fn eval(model: &HandArm, cmd: &Cmd, e: &Eval, as_json: bool) -> Result<String, M
     let which = named(model, &e.chain)?;
     let (offset, n) = match which {
         Named::Arm { .. } => (0, 6),
-        Named::Finger(i) => (6 + 4 * i, 4),
+        Named::Finger(i) => (tree_index(i, 0), FINGER_JOINTS),
         Named::All => (0, model.dynamics.dof()),
     };
     let q = q_of(e, n)?;

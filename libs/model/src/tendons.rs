@@ -16,12 +16,12 @@ use serde::Deserialize;
 
 use crate::error::ModelError;
 
-/// Number of tendons per finger.
-pub const TENDONS: usize = 6;
-/// Number of motors per finger.
-pub const MOTORS: usize = 5;
 /// Number of joints per finger.
-pub const FINGER_JOINTS: usize = 4;
+pub use handarm_dims::FINGER_JOINTS;
+/// Number of motors per finger.
+pub use handarm_dims::FINGER_MOTORS as MOTORS;
+/// Number of tendons per finger.
+pub use handarm_dims::FINGER_TENDONS as TENDONS;
 
 /// Relative tolerance of the rank and kernel tests.
 const RANK_TOL: f64 = 1e-9;

@@ -4,32 +4,20 @@
 //! (rotation of `R R_a^T`, frame 0, the convention of `handarm-control`), and the contact
 //! force angle against the friction cone (2.7).
 
+use handarm_msgs::codes::TaskPhase;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde_json::Value;
 
 use crate::data::{FINGERS, PoseSample, Run, Series};
 
-/// `codes::TaskPhase` names, indexed by code (0 is never valid).
-const PHASE_KINDS: [&str; 9] = [
-    "?",
-    "approach",
-    "close",
-    "manipulate",
-    "place",
-    "release",
-    "home",
-    "done",
-    "failed",
-];
-
-/// The name of a `codes::TaskPhase` code.
+/// The name of a `codes::TaskPhase` code ("?" for a code no kind has).
 pub fn phase_kind_name(code: u32) -> &'static str {
-    PHASE_KINDS.get(code as usize).copied().unwrap_or("?")
+    TaskPhase::name_of(code)
 }
 
 /// Coordinated phases (hand and arm together on the grasped object, (4.32)).
 pub fn is_coordinated(kind: u32) -> bool {
-    kind == 3 || kind == 4
+    TaskPhase::try_from(kind).is_ok_and(TaskPhase::is_coordinated)
 }
 
 /// One phase of the run as `/task/state` shows it.
@@ -63,7 +51,7 @@ pub fn phases(run: &Run) -> Vec<Phase> {
             if let Some(p) = out.last_mut() {
                 p.end_s = t;
             }
-            let name = if s.phase_kind == 7 || s.phase_kind == 8 {
+            let name = if TaskPhase::try_from(s.phase_kind).is_ok_and(TaskPhase::is_end) {
                 phase_kind_name(s.phase_kind).to_owned()
             } else {
                 names

@@ -10,7 +10,7 @@ use serde::Deserialize;
 use crate::ReportError;
 
 /// Number of fingers of the DIST-Hand.
-pub const FINGERS: usize = 4;
+pub use handarm_dims::FINGERS;
 /// The MCAP magic that opens and closes every file.
 const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 

@@ -3,6 +3,7 @@
 
 use std::fmt::Write as _;
 
+use handarm_msgs::codes::TaskPhase;
 use serde_json::Value;
 
 use crate::analysis::{self, Computed, Phase};
@@ -116,7 +117,7 @@ pub fn render(run: &Run, phases: &[Phase], computed: &Computed, plots: &[String]
     let conv: Vec<Option<bool>> = phases
         .iter()
         .map(|p| {
-            if p.kind == 7 || p.kind == 8 {
+            if TaskPhase::try_from(p.kind).is_ok_and(TaskPhase::is_end) {
                 return None;
             }
             summary.as_ref().and_then(|s| {

@@ -4,6 +4,7 @@
 // Index loops over joints, tendons and motors read like the equations.
 #![allow(clippy::needless_range_loop, clippy::field_reassign_with_default)]
 
+use handarm_dims::tree_index;
 use std::sync::OnceLock;
 
 use handarm_model::HandArm;
@@ -70,7 +71,7 @@ fn energy_is_conserved_without_gravity_damping_or_actuation() {
     }
     for i in 0..4 {
         for (j, v) in [0.5, -0.5, 0.8, -0.8].into_iter().enumerate() {
-            p.joints_mut().qd[6 + 4 * i + j] = v;
+            p.joints_mut().qd[tree_index(i, j)] = v;
         }
     }
     p.object_mut().l = nalgebra::Vector3::new(1e-4, -2e-4, 3e-4);
@@ -452,7 +453,7 @@ fn the_10khz_step_resolves_the_stiffest_modes() {
     let mut q = DVector::zeros(22);
     for i in 0..4 {
         for j in 0..4 {
-            q[6 + 4 * i + j] = s.hand.q0[i][j];
+            q[tree_index(i, j)] = s.hand.q0[i][j];
         }
     }
     let mut m = DMatrix::zeros(22, 22);
@@ -469,7 +470,9 @@ fn the_10khz_step_resolves_the_stiffest_modes() {
             * nalgebra::SMatrix::<f64, 6, 6>::from_diagonal(&d.tendons.stiffness)
             * d.tendons.a
             + jl.transpose() * jl * s.contact.fingertip_stiffness;
-        let mf = m.view((6 + 4 * i, 6 + 4 * i), (4, 4)).into_owned();
+        let mf = m
+            .view((tree_index(i, 0), tree_index(i, 0)), (4, 4))
+            .into_owned();
         let mf = nalgebra::Matrix4::from_fn(|r, c| mf[(r, c)]);
         // generalized eigenvalues of (K, M_f) through the Cholesky factor of M_f
         let l = mf.cholesky().expect("spd").l();

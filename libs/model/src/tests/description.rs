@@ -1,6 +1,7 @@
 //! The shipped description: loading, agreement with puma260(), the zero posture of 3.3.1,
 //! the tendon conditions of (4.64), (4.80)-(4.83), and every file in robots/.
 
+use handarm_dims::tree_index;
 use nalgebra::{SVector, Vector3};
 use proptest::prelude::*;
 
@@ -26,9 +27,9 @@ fn shipped_description_loads() {
     assert_eq!(b[5].joint, "arm_joint6");
     for (i, name) in m.finger_names.iter().enumerate() {
         for k in 0..4 {
-            assert_eq!(b[6 + 4 * i + k].joint, format!("{name}_joint{}", k + 1));
+            assert_eq!(b[tree_index(i, k)].joint, format!("{name}_joint{}", k + 1));
         }
-        assert_eq!(b[6 + 4 * i].parent, Some(5));
+        assert_eq!(b[tree_index(i, 0)].parent, Some(5));
     }
 }
 

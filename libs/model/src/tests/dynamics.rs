@@ -1,6 +1,7 @@
 //! RNEA/CRBA consistency, energy balance, gravity as the gradient of the potential, and the
 //! tree's body poses against the chains.
 
+use handarm_dims::{finger_joints, tree_index};
 use nalgebra::{DMatrix, DVector, SVector, Vector3};
 use proptest::prelude::*;
 
@@ -122,11 +123,11 @@ fn tree_poses_match_chains() {
             }
             let palm = m.palm_chain().fk(&qa);
             for (i, f) in m.fingers.iter().enumerate() {
-                let qf = SVector::<f64, 4>::from_column_slice(&qv[6 + 4 * i..10 + 4 * i]);
+                let qf = SVector::<f64, 4>::from_column_slice(&qv[finger_joints(i)]);
                 let lp = f.link_poses(&qf);
                 for k in 0..4 {
                     let w = palm * lp[k];
-                    let b = &poses[6 + 4 * i + k];
+                    let b = &poses[tree_index(i, k)];
                     prop_assert!((w.translation.vector - b.translation.vector).norm() < 1e-12);
                     prop_assert!(w.rotation.angle_to(&b.rotation) < 1e-9);
                 }
