@@ -211,7 +211,16 @@ fn injects_crc_errors_dead_servos_and_hardware_errors() {
         "{crc} CRC errors of 500 at rate 0.3 ({ok} ok)"
     );
     let mut e = [0u8];
-    patient(|| bus.read(13, table::HARDWARE_ERROR_STATUS.addr, &mut e)).ok();
+    // the injected CRC errors (30 %) hit this read as well: retry them as a client would,
+    // and fail on anything else
+    let mut read = patient(|| bus.read(13, table::HARDWARE_ERROR_STATUS.addr, &mut e));
+    for _ in 0..20 {
+        if !matches!(read, Err(DxlError::Decode { .. })) {
+            break;
+        }
+        read = patient(|| bus.read(13, table::HARDWARE_ERROR_STATUS.addr, &mut e));
+    }
+    read.expect("hardware error status of ID 13");
     assert_eq!(e[0], table::HW_OVERLOAD);
     // the control file: no more CRC errors, servo 12 dead
     std::fs::write(&control, "crc_error_rate = 0.0\ndead = [12]\n").unwrap();
