@@ -57,6 +57,11 @@ pub struct Args {
     /// Log format; the filter comes from RUST_LOG (default `info`).
     #[arg(long, value_enum, default_value_t = LogFormat::Text)]
     pub log_format: LogFormat,
+    /// Load and validate every input (files, rates, limits), say so and exit 0 without
+    /// joining the domain: nothing is created, nothing moves. The launcher runs every process
+    /// this way before it starts any.
+    #[arg(long)]
+    pub check: bool,
 }
 
 impl Args {
@@ -72,6 +77,7 @@ impl Args {
             rt_priority: 50,
             cpu: None,
             log_format: LogFormat::Text,
+            check: false,
         }
     }
 
