@@ -39,7 +39,7 @@ pub enum MlcMasterError {
         /// the kind given
         kind: String,
         /// the kinds known
-        expected: &'static str,
+        expected: String,
     },
     /// A value is out of range or the phases are in an impossible order.
     #[error("{file}: {context}: {field}: {reason}")]

@@ -14,6 +14,9 @@
 //!   (4.30) and the fingertip refs (4.31); gains change through the [`GainScheduler`].
 //! - release: p' held, `grasp_closed` = 0, fingertips back to open.
 //!
+//! What each kind does is data from the task ([`crate::task::Phase::motion`],
+//! `grasp_change`, `tolerances`); this file runs the two motions.
+//!
 //! Each phase ends when its path is complete and its errors are within tolerance, or fails
 //! at its timeout with the numbers that missed. SAFE ([`Sequencer::freeze`]) republishes the
 //! last goals with zero velocity and does not advance; the timeout still runs, so a latched
@@ -28,7 +31,7 @@ use nalgebra::{Isometry3, Point3, Vector3, Vector6};
 
 use crate::MlcMasterError;
 use crate::summary::{Failure, PhaseRecord, SegmentRecord, Summary};
-use crate::task::{GRASP_FINGERS, Phase, Task};
+use crate::task::{GRASP_FINGERS, GraspChange, Motion, ObjectTarget, PalmTarget, Task, TipTarget};
 use crate::traj::{BlendedRamp, MinJerk, PointMove, PosePath, TimeLaw};
 
 /// Segment errors are recorded from this long after the segment start, s.
@@ -401,12 +404,8 @@ impl Sequencer {
     }
 
     fn tolerances(&self) -> (f64, f64, f64) {
-        match &self.task.phases[self.phase] {
-            Phase::Approach(s) | Phase::Home(s) => (s.pos_tol, s.rot_tol, s.tip_tol),
-            Phase::Close(s) | Phase::Release(s) => (f64::INFINITY, f64::INFINITY, s.tip_tol),
-            Phase::Manipulate(s) => (s.pos_tol, s.rot_tol, f64::INFINITY),
-            Phase::Place(s) => (s.pos_tol, s.rot_tol, f64::INFINITY),
-        }
+        let t = self.task.phases[self.phase].tolerances();
+        (t.pos, t.rot, t.tip)
     }
 
     fn output(
@@ -520,90 +519,62 @@ impl Sequencer {
             end_s: t,
             converged: false,
         });
-        let open = self.task.open_tips();
-        let hold = |p: &Vector3<f64>| PointMove {
-            from: *p,
-            to: *p,
-            law: MinJerk { duration: 1.0 },
-        };
-        let moves = |from: [Vector3<f64>; 4], to: [Vector3<f64>; 4], d: f64| -> [PointMove; 4] {
-            std::array::from_fn(|i| PointMove {
-                from: from[i],
-                to: to[i],
-                law: MinJerk { duration: d },
-            })
-        };
-        self.plan = Some(match &phase {
-            Phase::Approach(s) | Phase::Home(s) => {
-                self.grasp_closed = [false; 4];
-                let to = match phase {
-                    Phase::Approach(_) => self.task.pregrasp_palm(),
-                    _ => self.initial_palm.unwrap_or(self.held_goal),
-                };
-                Plan::Kinematic {
-                    path: PosePath::new(&self.held_goal, &to),
-                    law: MinJerk {
-                        duration: s.duration,
-                    },
-                    tips: moves(self.tip_ref, open, s.duration),
-                    check_palm: true,
-                }
-            }
-            Phase::Close(s) => {
-                self.grasp_closed = [true, true, true, false];
-                // contact targets in the palm frame, from the palm as it is now
-                let o_in_p = input.palm.inverse() * self.task.object_pose();
-                let c = self.task.squeezed_contacts();
-                let mut to = self.tip_ref;
-                for i in 0..GRASP_FINGERS {
-                    to[i] = (o_in_p * Point3::from(c[i])).coords;
-                }
-                let mut tips = moves(self.tip_ref, to, s.duration);
-                tips[3] = hold(&self.tip_ref[3]);
-                Plan::Kinematic {
-                    path: PosePath::new(&self.held_goal, &self.held_goal),
-                    law: MinJerk {
-                        duration: s.duration,
-                    },
-                    tips,
-                    check_palm: false,
-                }
-            }
-            Phase::Release(s) => {
+        match phase.grasp_change() {
+            GraspChange::Keep => {}
+            GraspChange::Close => self.grasp_closed = std::array::from_fn(|i| i < GRASP_FINGERS),
+            GraspChange::Open => {
                 self.grasp_closed = [false; 4];
                 self.mlc = None;
                 self.object_est = self.object_ref;
-                Plan::Kinematic {
-                    path: PosePath::new(&self.held_goal, &self.held_goal),
-                    law: MinJerk {
-                        duration: s.duration,
+            }
+        }
+        self.plan = Some(match phase.motion() {
+            Motion::Kinematic {
+                palm,
+                tips,
+                duration,
+                check_palm,
+            } => {
+                let to = match palm {
+                    PalmTarget::Hold => self.held_goal,
+                    PalmTarget::PreGrasp => self.task.pregrasp_palm(),
+                    PalmTarget::Initial => self.initial_palm.unwrap_or(self.held_goal),
+                };
+                let open = self.task.open_tips();
+                // contact targets in the palm frame, from the palm as it is now
+                let o_in_p = input.palm.inverse() * self.task.object_pose();
+                let contacts = self.task.squeezed_contacts();
+                let tips = std::array::from_fn(|i| PointMove {
+                    from: self.tip_ref[i],
+                    to: match tips[i] {
+                        TipTarget::Hold => self.tip_ref[i],
+                        TipTarget::Open => open[i],
+                        TipTarget::Contact => (o_in_p * Point3::from(contacts[i])).coords,
                     },
-                    tips: moves(self.tip_ref, open, s.duration),
-                    check_palm: false,
+                    law: MinJerk { duration },
+                });
+                Plan::Kinematic {
+                    path: PosePath::new(&self.held_goal, &to),
+                    law: MinJerk { duration },
+                    tips,
+                    check_palm,
                 }
             }
-            Phase::Manipulate(_) | Phase::Place(_) => {
+            Motion::Coordinated {
+                target,
+                speed,
+                angular_speed,
+                blend,
+                gains,
+            } => {
                 self.start_grasp(input);
-                let (path, speed, angular_speed, blend, gains) = match &phase {
-                    Phase::Manipulate(m) => (
-                        PosePath::by(
-                            &self.object_ref,
-                            Vector3::from(m.translate),
-                            Vector3::from(m.rotate),
-                        ),
-                        m.speed,
-                        m.angular_speed,
-                        m.blend,
-                        m.gains,
-                    ),
-                    Phase::Place(p) => (
-                        PosePath::new(&self.object_ref, &self.task.support_target(p.above)),
-                        p.speed,
-                        p.angular_speed,
-                        p.blend,
-                        p.gains,
-                    ),
-                    _ => unreachable!("matched above"),
+                let path = match target {
+                    ObjectTarget::By { translate, rotate } => {
+                        PosePath::by(&self.object_ref, translate, rotate)
+                    }
+                    ObjectTarget::Support { above } => {
+                        PosePath::new(&self.object_ref, &self.task.support_target(above))
+                    }
                 };
                 if let Some(g) = gains {
                     let current = self.scheduler.gains_at(t);

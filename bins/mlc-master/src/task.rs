@@ -7,6 +7,12 @@
 //! name) and the field. [`Task::load`] parses and validates, including the phase order (a
 //! coordinated phase needs a closed grasp).
 //!
+//! A phase kind is described here whole: its schema (a `*Spec`), its [`Phase`] variant, and
+//! what the sequencer does with it, as data: the [`Motion`] it runs (kinematic or
+//! coordinated, with its targets), its [`GraspChange`] and its [`Tolerances`]. The sequencer
+//! only runs the two motions, so a new kind is its wire code and name in
+//! `handarm_msgs::codes::TaskPhase` plus its arms in this file.
+//!
 //! Frames: the object and support poses are in frame 0 (world, z up); the fingertip
 //! positions of the open hand are in the palm frame p; the contact points sigma_i are in
 //! the object frame b (on the surface of the box).
@@ -19,6 +25,7 @@ use serde::Deserialize;
 use serde::de::DeserializeOwned;
 
 use crate::MlcMasterError;
+use handarm_msgs::FINGERS;
 
 /// Fingers that grasp (h = 3): thumb, index, middle. Finger 3 (ring) stays open.
 pub const GRASP_FINGERS: usize = 3;
@@ -239,8 +246,109 @@ pub enum Phase {
     Home(HomeSpec),
 }
 
-/// The phase kinds, as written in the file.
-pub const PHASE_KINDS: &str = "approach, close, manipulate, place, release, home";
+/// The phase kinds a task file may name, as written in the file.
+pub fn phase_kinds() -> String {
+    use handarm_msgs::codes::TaskPhase;
+    let kinds: Vec<&str> = TaskPhase::ALL
+        .iter()
+        .filter(|k| !k.is_end())
+        .map(|k| k.name())
+        .collect();
+    kinds.join(", ")
+}
+
+/// Where the palm goal p' goes in a kinematic phase.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PalmTarget {
+    /// stays where it is
+    Hold,
+    /// to the pre-grasp pose relative to the measured object ([`Task::pregrasp_palm`])
+    PreGrasp,
+    /// back to the palm pose measured at the start of the task
+    Initial,
+}
+
+/// Where a fingertip goes in a kinematic phase (palm frame, minimum jerk).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TipTarget {
+    /// stays where it is
+    Hold,
+    /// to its open position (`hand.open`)
+    Open,
+    /// to its contact point moved `squeeze` inside the surface ([`Task::squeezed_contacts`]),
+    /// from the palm as it is at the phase start
+    Contact,
+}
+
+/// What a phase does to the grasp when it starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GraspChange {
+    /// nothing
+    Keep,
+    /// the grasp fingers are commanded closed on the object
+    Close,
+    /// every finger is commanded open; the grasp geometry and the MLC are dropped
+    Open,
+}
+
+/// Where the object reference goes in a coordinated phase, from where it is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ObjectTarget {
+    /// by a translation (frame 0, m) and a rotation about the object origin (scaled axis,
+    /// frame 0, rad)
+    By {
+        /// translation, m
+        translate: Vector3<f64>,
+        /// rotation, rad
+        rotate: Vector3<f64>,
+    },
+    /// to the pose resting centred on the support, `above` m higher ([`Task::support_target`])
+    Support {
+        /// height above the resting pose, m
+        above: f64,
+    },
+}
+
+/// What the sequencer does during a phase: every kind is one of these two motions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Motion {
+    /// The arm and the fingertips on their own minimum-jerk paths, no object model.
+    Kinematic {
+        /// the palm goal's end
+        palm: PalmTarget,
+        /// each fingertip's end
+        tips: [TipTarget; FINGERS],
+        /// minimum-jerk duration, s
+        duration: f64,
+        /// whether convergence also needs the palm at its end (within `pos`/`rot`)
+        check_palm: bool,
+    },
+    /// The object reference on a constant-velocity path with blended ends, hand and arm
+    /// together through the MLC law (4.32).
+    Coordinated {
+        /// the path's end
+        target: ObjectTarget,
+        /// linear speed, m/s
+        speed: f64,
+        /// angular speed, rad/s
+        angular_speed: f64,
+        /// blend time of each end, s
+        blend: f64,
+        /// new gains from the phase start
+        gains: Option<GainsSpec>,
+    },
+}
+
+/// The convergence tolerances of a phase (infinite: not checked).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tolerances {
+    /// palm (kinematic) or object (coordinated) position, m
+    pub pos: f64,
+    /// palm or object orientation, rad
+    pub rot: f64,
+    /// fingertips against their ends, m
+    pub tip: f64,
+}
 
 impl Phase {
     /// The kind as written in the file (the wire code's name).
@@ -285,6 +393,82 @@ impl Phase {
     /// Whether hand and arm move the grasped object together (manipulate, place).
     pub fn coordinated(&self) -> bool {
         self.code().is_coordinated()
+    }
+
+    /// What the phase does to the grasp when it starts.
+    pub fn grasp_change(&self) -> GraspChange {
+        match self {
+            Phase::Close(_) => GraspChange::Close,
+            Phase::Approach(_) | Phase::Home(_) | Phase::Release(_) => GraspChange::Open,
+            Phase::Manipulate(_) | Phase::Place(_) => GraspChange::Keep,
+        }
+    }
+
+    /// The motion the sequencer runs.
+    pub fn motion(&self) -> Motion {
+        let grasp_tips: [TipTarget; FINGERS] = std::array::from_fn(|i| {
+            if i < GRASP_FINGERS {
+                TipTarget::Contact
+            } else {
+                TipTarget::Hold
+            }
+        });
+        let kinematic = |palm, tips, duration, check_palm| Motion::Kinematic {
+            palm,
+            tips,
+            duration,
+            check_palm,
+        };
+        match self {
+            Phase::Approach(s) => kinematic(
+                PalmTarget::PreGrasp,
+                [TipTarget::Open; FINGERS],
+                s.duration,
+                true,
+            ),
+            Phase::Home(s) => kinematic(
+                PalmTarget::Initial,
+                [TipTarget::Open; FINGERS],
+                s.duration,
+                true,
+            ),
+            Phase::Close(s) => kinematic(PalmTarget::Hold, grasp_tips, s.duration, false),
+            Phase::Release(s) => kinematic(
+                PalmTarget::Hold,
+                [TipTarget::Open; FINGERS],
+                s.duration,
+                false,
+            ),
+            Phase::Manipulate(m) => Motion::Coordinated {
+                target: ObjectTarget::By {
+                    translate: Vector3::from(m.translate),
+                    rotate: Vector3::from(m.rotate),
+                },
+                speed: m.speed,
+                angular_speed: m.angular_speed,
+                blend: m.blend,
+                gains: m.gains,
+            },
+            Phase::Place(p) => Motion::Coordinated {
+                target: ObjectTarget::Support { above: p.above },
+                speed: p.speed,
+                angular_speed: p.angular_speed,
+                blend: p.blend,
+                gains: p.gains,
+            },
+        }
+    }
+
+    /// The convergence tolerances.
+    pub fn tolerances(&self) -> Tolerances {
+        let t = |pos, rot, tip| Tolerances { pos, rot, tip };
+        let inf = f64::INFINITY;
+        match self {
+            Phase::Approach(s) | Phase::Home(s) => t(s.pos_tol, s.rot_tol, s.tip_tol),
+            Phase::Close(s) | Phase::Release(s) => t(inf, inf, s.tip_tol),
+            Phase::Manipulate(s) => t(s.pos_tol, s.rot_tol, inf),
+            Phase::Place(s) => t(s.pos_tol, s.rot_tol, inf),
+        }
     }
 }
 
@@ -347,7 +531,7 @@ impl Task {
                         file: file.to_owned(),
                         context: format!("phase {index} ({})", name.as_deref().unwrap_or("?")),
                         field: "kind",
-                        reason: format!("missing or not a string (one of {PHASE_KINDS})"),
+                        reason: format!("missing or not a string (one of {})", phase_kinds()),
                     });
                 }
             };
@@ -366,7 +550,7 @@ impl Task {
                         index,
                         name: label,
                         kind,
-                        expected: PHASE_KINDS,
+                        expected: phase_kinds(),
                     });
                 }
             };
