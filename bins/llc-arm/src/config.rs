@@ -4,12 +4,14 @@
 //! bounds, start-up grace, joint range margin). Every field is optional; the defaults are
 //! [`ArmLlcConfig::default`] and those of docs/DESIGN.md's safety contract, and
 //! `config/default.toml` spells them all out. The palm offset tT_p (4.55) comes from the
-//! robot description: `law.tool` is refused.
-
-use std::path::Path;
+//! robot description: `law.tool` is refused. The `[safety]` table and reading the file with
+//! the checks every LLC makes (a freshness bound must be > 0) are the runtime's
+//! ([`handarm_runtime::llc_config!`], [`LlcConfig`](handarm_runtime::llc::LlcConfig)); this
+//! file is the schema (the goal's field name, the defaults and their reasons) and the check
+//! of `law.tool`.
 
 use handarm_control::llc::{ArmLlcConfig, ToolOffset};
-use handarm_runtime::llc::{ConfigError, Freshness, load_config};
+use handarm_runtime::RuntimeError;
 use nalgebra::Isometry3;
 use serde::Deserialize;
 
@@ -23,79 +25,34 @@ pub struct Config {
     pub safety: Safety,
 }
 
-/// Safety thresholds of llc-arm (docs/DESIGN.md, "Safety contract").
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Safety {
-    /// freshness bound of `arm/joint_state`, ms of the run's clock (default 10: 10 periods
-    /// of plant-sim's 1 kHz, the 10 ms floor of the contract).
-    pub joint_state_max_age_ms: u64,
-    /// freshness bound of `arm/palm_goal`, ms (default 50: 5 periods of mlc-master's 100 Hz).
-    pub palm_goal_max_age_ms: u64,
-    /// how long after the first cycle an input may still be missing before SAFE latches,
-    /// ms of the run's clock (default 2000; simulated time in lockstep).
-    pub startup_grace_ms: u64,
-    /// a measured joint angle more than this beyond its URDF limit is out of range (a
-    /// sensor fault), milliradians (default 100).
-    pub joint_range_margin_mrad: u64,
-}
-
-impl Default for Safety {
-    fn default() -> Self {
-        Self {
-            joint_state_max_age_ms: 10,
-            palm_goal_max_age_ms: 50,
-            startup_grace_ms: 2000,
-            joint_range_margin_mrad: 100,
-        }
-    }
-}
-
-impl From<&Safety> for Freshness {
-    fn from(s: &Safety) -> Self {
-        const MS: u64 = 1_000_000;
-        Self {
-            joint_state_max_age_ns: s.joint_state_max_age_ms * MS,
-            goal_max_age_ns: s.palm_goal_max_age_ms * MS,
-            startup_grace_ns: s.startup_grace_ms * MS,
-        }
+handarm_runtime::llc_config! {
+    config Config, check Config::check_tool;
+    /// Safety thresholds of llc-arm (docs/DESIGN.md, "Safety contract").
+    pub struct Safety {
+        /// freshness bound of `arm/joint_state`, ms of the run's clock (default 10: 10 periods
+        /// of plant-sim's 1 kHz, the 10 ms floor of the contract).
+        joint_state_max_age_ms = 10,
+        /// freshness bound of `arm/palm_goal`, ms (default 50: 5 periods of mlc-master's 100 Hz).
+        goal palm_goal_max_age_ms = 50,
+        /// a measured joint angle more than this beyond its URDF limit is out of range (a
+        /// sensor fault), milliradians (default 100).
+        joint_range_margin_mrad = 100,
     }
 }
 
 impl Config {
-    /// Parses and checks a config text; `origin` names it in errors.
-    pub fn from_toml(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let c: Config = toml::from_str(text).map_err(|e| ConfigError::parse(origin, e))?;
-        c.check(origin)?;
-        Ok(c)
-    }
-
-    /// Reads `path`, or the defaults when `None`.
-    pub fn load(path: Option<&Path>) -> Result<Self, ConfigError> {
-        load_config(path, Self::from_toml)
-    }
-
-    fn check(&self, origin: &str) -> Result<(), ConfigError> {
-        let bad = |field: &'static str, value: String, reason: &'static str| {
-            Err(ConfigError::Value {
-                origin: origin.to_owned(),
-                field,
-                value,
-                reason,
-            })
-        };
-        let s = &self.safety;
-        if s.joint_state_max_age_ms == 0 {
-            return bad("safety.joint_state_max_age_ms", "0".into(), "must be > 0");
+    /// The binary's own [`LlcConfig::check`](handarm_runtime::llc::LlcConfig::check):
+    /// `law.tool` must be left out, the tool offset is the robot description's.
+    fn check_tool(&self, origin: &str) -> Result<(), RuntimeError> {
+        if self.law.tool == ToolOffset::default() {
+            return Ok(());
         }
-        if s.palm_goal_max_age_ms == 0 {
-            return bad("safety.palm_goal_max_age_ms", "0".into(), "must be > 0");
-        }
-        if self.law.tool != ToolOffset::default() {
-            let value = format!("{:?}", self.law.tool);
-            return bad("law.tool", value, "is the robot description's tool frame");
-        }
-        Ok(())
+        Err(RuntimeError::ConfigValue {
+            origin: origin.to_owned(),
+            field: "law.tool",
+            value: format!("{:?}", self.law.tool),
+            reason: "is the robot description's tool frame",
+        })
     }
 
     /// The arm law's configuration, with the palm-on-flange offset tT_p of (4.55) taken from
@@ -112,6 +69,8 @@ impl Config {
 mod tests {
     use super::*;
     use handarm_control::pinv::Damping;
+    use handarm_runtime::llc::LlcConfig;
+    use std::path::Path;
 
     /// Every file in `config/` parses and passes the checks; `default.toml` is the defaults.
     #[test]
@@ -143,27 +102,43 @@ mod tests {
 
     #[test]
     fn unknown_fields_and_bad_values_are_refused() {
-        let e = Config::from_toml("gama = 3.0", "x.toml").unwrap_err();
-        assert!(matches!(e, ConfigError::Parse { .. }), "{e:?}");
-        let e = Config::from_toml("[safety]\nfoo = 1", "x.toml").unwrap_err();
-        assert!(matches!(e, ConfigError::Parse { .. }), "{e:?}");
-        let e = Config::from_toml("[safety]\njoint_state_max_age_ms = 0", "x.toml").unwrap_err();
+        let e = Config::parse("gama = 3.0", "x.toml").unwrap_err();
+        assert!(matches!(e, RuntimeError::ConfigParse { .. }), "{e:?}");
+        let e = Config::parse("[safety]\nfoo = 1", "x.toml").unwrap_err();
+        assert!(matches!(e, RuntimeError::ConfigParse { .. }), "{e:?}");
+        let e = Config::parse("[safety]\njoint_state_max_age_ms = 0", "x.toml").unwrap_err();
         assert!(
             e.to_string().contains("safety.joint_state_max_age_ms"),
             "{e}"
         );
-        let c =
-            Config::from_toml("[law]\ngamma = 2.5\n[law.damping]\ns_max = 0.02", "x.toml").unwrap();
+        let c = Config::parse("[law]\ngamma = 2.5\n[law.damping]\ns_max = 0.02", "x.toml").unwrap();
         assert_eq!(c.law.gamma, 2.5);
         assert_eq!(c.law.damping.s_max, 0.02);
         assert_eq!(c.law.damping.k_max, Damping::default().k_max);
     }
 
+    /// The goal's bound is `safety.palm_goal_max_age_ms`: a zero is refused naming it, a
+    /// value is the shell's goal freshness; the finger's name for it is an unknown field.
+    #[test]
+    fn the_goal_bound_is_palm_goal_max_age_ms() {
+        let e = Config::parse("[safety]\npalm_goal_max_age_ms = 0", "x.toml").unwrap_err();
+        assert!(e.to_string().contains("safety.palm_goal_max_age_ms"), "{e}");
+        let c = Config::parse("[safety]\npalm_goal_max_age_ms = 70", "x.toml").unwrap();
+        assert_eq!(c.freshness().goal_max_age_ns, 70_000_000);
+        let e = Config::parse("[safety]\ntip_ref_max_age_ms = 70", "x.toml").unwrap_err();
+        let source = std::error::Error::source(&e).expect("the decoder's error");
+        assert!(
+            source
+                .to_string()
+                .contains("unknown field `tip_ref_max_age_ms`"),
+            "{source}"
+        );
+    }
+
     /// The tool offset is the robot description's: the config may not set it.
     #[test]
     fn the_tool_offset_is_refused() {
-        let e =
-            Config::from_toml("[law.tool]\ntranslation = [0.0, 0.0, 0.1]", "x.toml").unwrap_err();
+        let e = Config::parse("[law.tool]\ntranslation = [0.0, 0.0, 0.1]", "x.toml").unwrap_err();
         assert!(e.to_string().contains("law.tool"), "{e}");
     }
 }

@@ -62,7 +62,7 @@ impl ArmOutputs {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArmCore {
     law: ArmLlc,
-    /// base (frame 0) -> flange <t>
+    /// base (frame 0) -> flange `<t>`
     arm: Chain<ARM_JOINTS>,
     /// allowed excess of a measured angle over its limit, rad
     range_margin: f64,
@@ -355,35 +355,8 @@ mod tests {
 mod props {
     use super::*;
     use handarm_msgs::{Header, Pose, Twist};
+    use handarm_testkit::props::{config, fraction, shipped, within};
     use proptest::prelude::*;
-    use proptest::test_runner::{Config as PropConfig, RngAlgorithm, RngSeed};
-
-    fn config(seed: u64) -> PropConfig {
-        PropConfig {
-            cases: 256,
-            failure_persistence: None,
-            rng_algorithm: RngAlgorithm::ChaCha,
-            rng_seed: RngSeed::Fixed(seed),
-            ..PropConfig::default()
-        }
-    }
-
-    /// A fraction of a joint's range, often within a few mrad of either limit (where the
-    /// position guard matters).
-    fn fraction() -> impl Strategy<Value = f64> {
-        prop_oneof![0.0..=1.0f64, 0.0..0.003f64, 0.997..=1.0f64]
-    }
-
-    /// A point of [lower, upper] of each joint, by fractions in [0, 1].
-    fn within(limits: &[JointLimit; 6], f: &[f64]) -> Vector6<f64> {
-        Vector6::from_fn(|i, _| limits[i].lower + f[i] * (limits[i].upper - limits[i].lower))
-    }
-
-    /// The shipped robot, parsed once for all cases.
-    fn shipped() -> &'static HandArm {
-        static MODEL: std::sync::OnceLock<HandArm> = std::sync::OnceLock::new();
-        MODEL.get_or_init(|| HandArm::load_shipped().unwrap())
-    }
 
     proptest! {
         #![proptest_config(config(0x0001_1ca4))]

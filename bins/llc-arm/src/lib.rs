@@ -16,17 +16,16 @@
 //!
 //! Modules: [`config`] (the `--config` TOML), [`law`] (the pure cycle, unit-tested in a
 //! kinematic loop), [`LlcArm`] (the runtime's LLC shell over [`ArmCore`]: ports + the cycle
-//! the runtime calls), [`run`] (what `main` does).
+//! the runtime calls), [`run`] (what `main` does: the runtime's `run_llc` over the arm law,
+//! `--check` included).
 
 pub mod config;
 mod error;
 pub mod law;
 
-use std::path::PathBuf;
-
-use handarm_model::HandArm;
+use handarm_model::{HandArm, shipped_toml, shipped_urdf};
 use handarm_msgs::{ArmJointState, ArmJointVelRef, Header, PalmGoal, PalmState, Pose, Twist};
-use handarm_runtime::llc::{LlcShell, LlcTask, LlcTopics, run_llc};
+use handarm_runtime::llc::{LlcFiles, LlcShell, LlcTask, LlcTopics, run_llc};
 use handarm_runtime::{Args, Health, InputKind, RangeCheck, RunSummary};
 
 pub use config::{Config, Safety};
@@ -45,18 +44,12 @@ pub const DEFAULT_RATE_HZ: f64 = 500.0;
     about = "Arm low-level controller (thesis (4.53)-(4.57))"
 )]
 pub struct Cli {
-    /// The shared runtime arguments (`--domain`, `--clock`, `--rate`, ...).
+    /// The shared runtime arguments (`--domain`, `--clock`, `--rate`, `--check`, ...).
     #[command(flatten)]
     pub rt: Args,
-    /// Robot URDF (arm chain, tool offset, limits).
-    #[arg(long, default_value_os_t = handarm_model::shipped_urdf())]
-    pub robot_urdf: PathBuf,
-    /// Tendon/motor TOML beside the URDF (names the chain end links).
-    #[arg(long, default_value_os_t = handarm_model::shipped_toml())]
-    pub robot_tendons: PathBuf,
-    /// Gains and safety thresholds (TOML, see `config/default.toml`); defaults if absent.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
+    /// The robot description (arm chain, tool offset, limits) and the `--config` file.
+    #[command(flatten)]
+    pub files: LlcFiles,
 }
 
 /// llc-arm's ports and law: [`LlcShell::cycle`] is the function the runtime runs. It reads
@@ -118,81 +111,36 @@ pub fn goal_in_range(g: &PalmGoal) -> bool {
     (0.9..=1.1).contains(&n)
 }
 
-/// What `main` does: load config and robot, join the domain, run until SIGINT/SIGTERM (or
-/// the lockstep master leaves).
+/// What `main` does: load config and robot (with `--check`, stop there), join the domain,
+/// run until SIGINT/SIGTERM (or the lockstep master leaves).
 pub fn run(cli: &Cli) -> Result<RunSummary, LlcArmError> {
-    run_llc(PROCESS_NAME, &cli.rt, DEFAULT_RATE_HZ, || {
-        let config = Config::load(cli.config.as_deref())?;
-        let model = HandArm::load(&cli.robot_urdf, &cli.robot_tendons)?;
-        Ok((ArmCore::new(&model, &config)?, (&config.safety).into()))
-    })
+    run_llc(
+        PROCESS_NAME,
+        &cli.rt,
+        &cli.files,
+        DEFAULT_RATE_HZ,
+        |config: &Config| {
+            let (urdf, tendons) = cli.files.robot_or(shipped_urdf, shipped_toml);
+            ArmCore::new(&HandArm::load(&urdf, &tendons)?, config)
+        },
+    )
 }
 
 #[cfg(test)]
 mod tests {
     //! The cycle through real ports, in one process: the test publishes the inputs with
-    //! chosen stamps, calls [`LlcArm::cycle`] with hand-made ticks and reads the outputs.
+    //! chosen stamps, calls [`LlcArm::cycle`] with hand-made ticks and reads the outputs
+    //! (the runtime's shell on the testkit's rig).
     use super::*;
     use handarm_msgs::codes::SafeReason;
-    use handarm_runtime::{ClockMode, Flow, Publisher, Runtime, Subscriber, Tick};
-    use handarm_testkit::process::unique_domain;
+    use handarm_runtime::llc::LlcConfig;
+    use handarm_testkit::llc::{MS, Rig, tick};
     use nalgebra::{Isometry3, Translation3, Vector3, Vector6};
 
-    const MS: u64 = 1_000_000;
-
-    fn tick(k: u64, t_ns: u64) -> Tick {
-        Tick {
-            k,
-            t_ns,
-            dt_ns: 2 * MS,
-            mode: ClockMode::Realtime,
-        }
-    }
-
-    struct Rig {
-        llc: LlcArm,
-        health: Health,
-        js: Publisher<ArmJointState>,
-        goal: Publisher<PalmGoal>,
-        cmd: Subscriber<ArmJointVelRef>,
-        palm: Subscriber<PalmState>,
-        // last: the runtime goes after the ports
-        _rt: Runtime,
-    }
-
-    impl Rig {
-        fn new(test: &str) -> Self {
-            let rt = Runtime::new(&unique_domain(&format!("arm-{test}")), "test").unwrap();
-            let core = ArmCore::new(&HandArm::load_shipped().unwrap(), &Config::default()).unwrap();
-            let llc = LlcArm::new(&rt, core, &Safety::default()).unwrap();
-            let n = rt.names().clone();
-            Self {
-                llc,
-                health: Health::new(),
-                js: rt.publisher(&n.arm_joint_state()).unwrap(),
-                goal: rt.publisher(&n.arm_palm_goal()).unwrap(),
-                cmd: rt
-                    .subscriber(&n.arm_joint_vel_ref(), InputKind::Sensor)
-                    .unwrap(),
-                palm: rt
-                    .subscriber(&n.arm_palm_state(), InputKind::Sensor)
-                    .unwrap(),
-                _rt: rt,
-            }
-        }
-
-        fn cycle(&mut self, t: &Tick) -> (ArmJointVelRef, Option<PalmState>) {
-            let before = self.palm.received();
-            assert_eq!(self.llc.cycle(t, &mut self.health).unwrap(), Flow::Continue);
-            let cmd = *self.cmd.latest().unwrap().expect("a command every cycle");
-            assert_eq!(
-                cmd.header.stamp_ns, t.t_ns,
-                "outputs carry the tick's stamp"
-            );
-            let palm = self.palm.latest().unwrap().copied();
-            let fresh = self.palm.received() > before;
-            (cmd, palm.filter(|_| fresh))
-        }
+    fn rig(test: &str) -> Rig<ArmCore> {
+        let config = Config::default();
+        let core = ArmCore::new(&HandArm::load_shipped().unwrap(), &config).unwrap();
+        Rig::new(&format!("arm-{test}"), core, config.freshness())
     }
 
     fn q0() -> Vector6<f64> {
@@ -218,20 +166,20 @@ mod tests {
 
     #[test]
     fn holds_until_the_first_goal_then_tracks() {
-        let mut r = Rig::new("hold");
+        let mut r = rig("hold");
         // nothing yet: zero command, no palm state, not SAFE (start-up grace)
         let (cmd, palm) = r.cycle(&tick(0, 100 * MS));
         assert_eq!(cmd.q_dot_ref, [0.0; 6]);
         assert!(palm.is_none());
         // first joint state: palm state out, still holding
-        r.js.publish(101 * MS, js(&q0())).unwrap();
+        r.joints(101 * MS, js(&q0()));
         let (cmd, palm) = r.cycle(&tick(1, 102 * MS));
         assert_eq!(cmd.q_dot_ref, [0.0; 6]);
         let palm = palm.expect("palm_state from the first joint state on");
         assert!(!r.health.is_safe());
         // a goal 2 cm above: the command moves the palm up
-        r.goal.publish(103 * MS, goal_near(&palm)).unwrap();
-        r.js.publish(103 * MS, js(&q0())).unwrap();
+        r.goal(103 * MS, goal_near(&palm));
+        r.joints(103 * MS, js(&q0()));
         let (cmd, _) = r.cycle(&tick(2, 104 * MS));
         let qd = cmd.q_dot_ref_vec();
         let (_, j_p) = r.llc.core().palm_kinematics(&q0());
@@ -246,11 +194,11 @@ mod tests {
 
     #[test]
     fn nan_in_joint_state_latches_safe_and_zero_output() {
-        let mut r = Rig::new("nan");
-        r.js.publish(MS, js(&q0())).unwrap();
+        let mut r = rig("nan");
+        r.joints(MS, js(&q0()));
         let (_, palm) = r.cycle(&tick(0, 2 * MS));
-        r.goal.publish(3 * MS, goal_near(&palm.unwrap())).unwrap();
-        r.js.publish(3 * MS, js(&q0())).unwrap();
+        r.goal(3 * MS, goal_near(&palm.unwrap()));
+        r.joints(3 * MS, js(&q0()));
         let (cmd, _) = r.cycle(&tick(1, 4 * MS));
         assert!(
             cmd.q_dot_ref_vec().norm() > 1e-3,
@@ -258,7 +206,7 @@ mod tests {
         );
         let mut bad = js(&q0());
         bad.q[3] = f64::NAN;
-        r.js.publish(5 * MS, bad).unwrap();
+        r.joints(5 * MS, bad);
         let (cmd, palm) = r.cycle(&tick(2, 6 * MS));
         assert_eq!(
             r.health.safe_reason(),
@@ -267,7 +215,7 @@ mod tests {
         assert_eq!(cmd.q_dot_ref, [0.0; 6]);
         assert!(palm.is_none(), "no palm state from an invalid joint state");
         // latched: valid inputs again, still zero
-        r.js.publish(7 * MS, js(&q0())).unwrap();
+        r.joints(7 * MS, js(&q0()));
         let (cmd, palm) = r.cycle(&tick(3, 8 * MS));
         assert_eq!(cmd.q_dot_ref, [0.0; 6]);
         assert!(palm.is_some());
@@ -276,23 +224,23 @@ mod tests {
 
     #[test]
     fn stale_goal_latches_safe() {
-        let mut r = Rig::new("stale");
-        r.js.publish(MS, js(&q0())).unwrap();
+        let mut r = rig("stale");
+        r.joints(MS, js(&q0()));
         let (_, palm) = r.cycle(&tick(0, 2 * MS));
-        r.goal.publish(2 * MS, goal_near(&palm.unwrap())).unwrap();
+        r.goal(2 * MS, goal_near(&palm.unwrap()));
         let bound = Safety::default().palm_goal_max_age_ms * MS;
         let mut k = 1;
         let mut t = 4 * MS;
         // joint state keeps coming, the goal does not
         while t <= 2 * MS + bound {
-            r.js.publish(t - MS, js(&q0())).unwrap();
+            r.joints(t - MS, js(&q0()));
             let (cmd, _) = r.cycle(&tick(k, t));
             assert!(!r.health.is_safe(), "SAFE at {t} ns, before the bound");
             assert!(cmd.q_dot_ref_vec().norm() > 0.0);
             k += 1;
             t += 2 * MS;
         }
-        r.js.publish(t - MS, js(&q0())).unwrap();
+        r.joints(t - MS, js(&q0()));
         let (cmd, palm) = r.cycle(&tick(k, t));
         assert_eq!(
             r.health.safe_reason(),
@@ -304,8 +252,8 @@ mod tests {
 
     #[test]
     fn stale_joint_state_latches_safe() {
-        let mut r = Rig::new("stalejs");
-        r.js.publish(MS, js(&q0())).unwrap();
+        let mut r = rig("stalejs");
+        r.joints(MS, js(&q0()));
         r.cycle(&tick(0, 2 * MS));
         let bound = Safety::default().joint_state_max_age_ms * MS;
         r.cycle(&tick(1, MS + bound));
@@ -321,16 +269,16 @@ mod tests {
 
     #[test]
     fn missing_inputs_trip_after_the_grace_only() {
-        let mut r = Rig::new("missing");
+        let mut r = rig("missing");
         let grace = Safety::default().startup_grace_ms * MS;
         r.cycle(&tick(0, 10 * MS));
-        r.js.publish(20 * MS, js(&q0())).unwrap();
+        r.joints(20 * MS, js(&q0()));
         r.cycle(&tick(1, 20 * MS));
         // joint state fresh all along, the goal never comes
-        r.js.publish(10 * MS + grace, js(&q0())).unwrap();
+        r.joints(10 * MS + grace, js(&q0()));
         r.cycle(&tick(2, 10 * MS + grace));
         assert!(!r.health.is_safe(), "within the grace");
-        r.js.publish(12 * MS + grace, js(&q0())).unwrap();
+        r.joints(12 * MS + grace, js(&q0()));
         r.cycle(&tick(3, 12 * MS + grace));
         assert_eq!(
             r.health.safe_reason(),
@@ -340,13 +288,13 @@ mod tests {
 
     #[test]
     fn a_goal_with_a_broken_quaternion_is_out_of_range() {
-        let mut r = Rig::new("quat");
-        r.js.publish(MS, js(&q0())).unwrap();
+        let mut r = rig("quat");
+        r.joints(MS, js(&q0()));
         let (_, palm) = r.cycle(&tick(0, 2 * MS));
         let mut g = goal_near(&palm.unwrap());
         g.pose.orientation = [0.0; 4];
-        r.goal.publish(3 * MS, g).unwrap();
-        r.js.publish(3 * MS, js(&q0())).unwrap();
+        r.goal(3 * MS, g);
+        r.joints(3 * MS, js(&q0()));
         let (cmd, _) = r.cycle(&tick(1, 4 * MS));
         assert_eq!(
             r.health.safe_reason(),

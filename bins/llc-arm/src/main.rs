@@ -8,7 +8,7 @@ fn main() -> ExitCode {
     match handarm_llc_arm::run(&cli) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("llc-arm: {:#}", anyhow::Error::from(e));
+            handarm_runtime::eprintln_quiet!("llc-arm: {:#}", anyhow::Error::from(e));
             ExitCode::FAILURE
         }
     }

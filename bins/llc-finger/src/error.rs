@@ -1,14 +1,9 @@
 //! The one error enum of the llc-finger crate.
 
-use handarm_runtime::llc::ConfigError;
-
 /// Everything that stops llc-finger from starting or running. Cycle-level faults (stale or
 /// invalid inputs, a failing law) never end up here: they latch SAFE instead.
 #[derive(Debug, thiserror::Error)]
 pub enum LlcFingerError {
-    /// The `--config` file cannot be read, decoded, or has a value out of range.
-    #[error(transparent)]
-    Config(#[from] ConfigError),
     /// `--finger` names no finger of the robot description.
     #[error("finger index {finger} out of range (the hand has {fingers} fingers)")]
     Finger {
@@ -23,7 +18,8 @@ pub enum LlcFingerError {
     /// The finger law rejects its configuration (gains, damping, joint limits).
     #[error("finger LLC set-up")]
     Control(#[from] handarm_control::ControlError),
-    /// The runtime failed (domain, ports, executor).
-    #[error("runtime")]
+    /// The runtime failed: the `--config` file (cannot be read, decoded, or has a value out
+    /// of range), the domain, the ports, the executor.
+    #[error(transparent)]
     Runtime(#[from] handarm_runtime::RuntimeError),
 }

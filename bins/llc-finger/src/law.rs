@@ -400,35 +400,8 @@ mod tests {
 mod props {
     use super::*;
     use handarm_msgs::Header;
+    use handarm_testkit::props::{config, fraction, shipped, within};
     use proptest::prelude::*;
-    use proptest::test_runner::{Config as PropConfig, RngAlgorithm, RngSeed};
-
-    fn config(seed: u64) -> PropConfig {
-        PropConfig {
-            cases: 256,
-            failure_persistence: None,
-            rng_algorithm: RngAlgorithm::ChaCha,
-            rng_seed: RngSeed::Fixed(seed),
-            ..PropConfig::default()
-        }
-    }
-
-    /// A fraction of a joint's range, often within a few mrad of either limit (where the
-    /// position guard matters).
-    fn fraction() -> impl Strategy<Value = f64> {
-        prop_oneof![0.0..=1.0f64, 0.0..0.003f64, 0.997..=1.0f64]
-    }
-
-    /// A point of [lower, upper] of each joint, by fractions in [0, 1].
-    fn within(limits: &[JointLimit; 4], f: &[f64]) -> FingerVector {
-        FingerVector::from_fn(|i, _| limits[i].lower + f[i] * (limits[i].upper - limits[i].lower))
-    }
-
-    /// The shipped robot, parsed once for all cases.
-    fn shipped() -> &'static HandArm {
-        static MODEL: std::sync::OnceLock<HandArm> = std::sync::OnceLock::new();
-        MODEL.get_or_init(|| HandArm::load_shipped().unwrap())
-    }
 
     proptest! {
         #![proptest_config(config(0x0001_1cf1))]

@@ -17,17 +17,16 @@
 //!
 //! Modules: [`config`] (the `--config` TOML), [`law`] (the pure cycle, unit-tested in a
 //! kinematic loop), [`LlcFinger`] (the runtime's LLC shell over [`FingerCore`]: ports + the
-//! cycle the runtime calls), [`run`] (what `main` does).
+//! cycle the runtime calls), [`run`] (what `main` does: the runtime's `run_llc` over the
+//! finger law, `--check` included).
 
 pub mod config;
 mod error;
 pub mod law;
 
-use std::path::PathBuf;
-
-use handarm_model::HandArm;
+use handarm_model::{HandArm, shipped_toml, shipped_urdf};
 use handarm_msgs::{FingerJointState, FingerJointVelRef, FingertipRef, FingertipState, Header};
-use handarm_runtime::llc::{LlcShell, LlcTask, LlcTopics, run_llc};
+use handarm_runtime::llc::{LlcFiles, LlcShell, LlcTask, LlcTopics, run_llc};
 use handarm_runtime::{Args, Health, InputKind, RunSummary};
 
 pub use config::{Config, Safety};
@@ -49,21 +48,15 @@ pub fn process_name(finger: usize) -> String {
     about = "Finger low-level controller (thesis (4.58)-(4.59))"
 )]
 pub struct Cli {
-    /// The shared runtime arguments (`--domain`, `--clock`, `--rate`, ...).
+    /// The shared runtime arguments (`--domain`, `--clock`, `--rate`, `--check`, ...).
     #[command(flatten)]
     pub rt: Args,
     /// Finger index i (0 thumb, 1 index, 2 middle, 3 ring).
     #[arg(long, value_parser = clap::value_parser!(u8).range(0..4))]
     pub finger: u8,
-    /// Robot URDF (finger chains, limits).
-    #[arg(long, default_value_os_t = handarm_model::shipped_urdf())]
-    pub robot_urdf: PathBuf,
-    /// Tendon/motor TOML beside the URDF (names the chain end links).
-    #[arg(long, default_value_os_t = handarm_model::shipped_toml())]
-    pub robot_tendons: PathBuf,
-    /// Gains and safety thresholds (TOML, see `config/default.toml`); defaults if absent.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
+    /// The robot description (finger chains, limits) and the `--config` file.
+    #[command(flatten)]
+    pub files: LlcFiles,
 }
 
 /// The ports and law of finger i: [`LlcShell::cycle`] is the function the runtime runs. It
@@ -116,92 +109,50 @@ impl LlcTask for FingerCore {
     }
 }
 
-/// What `main` does: load config and robot, join the domain as `llc-finger-<i>`, run until
-/// SIGINT/SIGTERM (or the lockstep master leaves).
+/// What `main` does: load config and robot (with `--check`, stop there), join the domain
+/// as `llc-finger-<i>`, run until SIGINT/SIGTERM (or the lockstep master leaves).
 pub fn run(cli: &Cli) -> Result<RunSummary, LlcFingerError> {
     let finger = usize::from(cli.finger);
-    run_llc(&process_name(finger), &cli.rt, DEFAULT_RATE_HZ, || {
-        let config = Config::load(cli.config.as_deref())?;
-        let model = HandArm::load(&cli.robot_urdf, &cli.robot_tendons)?;
-        let core = FingerCore::new(&model, finger, &config)?;
-        Ok((core, (&config.safety).into()))
-    })
+    let name = process_name(finger);
+    run_llc(
+        &name,
+        &cli.rt,
+        &cli.files,
+        DEFAULT_RATE_HZ,
+        |config: &Config| {
+            let (urdf, tendons) = cli.files.robot_or(shipped_urdf, shipped_toml);
+            FingerCore::new(&HandArm::load(&urdf, &tendons)?, finger, config)
+        },
+    )
 }
 
 #[cfg(test)]
 mod tests {
     //! The cycle through real ports, in one process: the test publishes the inputs with
-    //! chosen stamps, calls [`LlcFinger::cycle`] with hand-made ticks and reads the outputs.
+    //! chosen stamps, calls [`LlcFinger::cycle`] with hand-made ticks and reads the outputs
+    //! (the runtime's shell on the testkit's rig; every command must be finger I's).
     use super::*;
     use handarm_msgs::codes::SafeReason;
-    use handarm_runtime::{ClockMode, Flow, Publisher, Runtime, Subscriber, Tick};
-    use handarm_testkit::process::unique_domain;
+    use handarm_runtime::llc::LlcConfig;
+    use handarm_testkit::llc::{MS, Rig, tick};
     use nalgebra::Vector3;
 
-    const MS: u64 = 1_000_000;
     const I: usize = 2;
 
-    fn tick(k: u64, t_ns: u64) -> Tick {
-        Tick {
-            k,
-            t_ns,
-            dt_ns: 2 * MS,
-            mode: ClockMode::Realtime,
-        }
+    fn rig(test: &str) -> Rig<FingerCore> {
+        let config = Config::default();
+        let model = HandArm::load_shipped().unwrap();
+        let core = FingerCore::new(&model, I, &config).unwrap();
+        Rig::new(&format!("fgr-{test}"), core, config.freshness())
+            .with_command_check(|cmd| assert_eq!(cmd.finger, I as u32))
     }
 
-    struct Rig {
-        llc: LlcFinger,
-        health: Health,
-        js: Publisher<FingerJointState>,
-        tip_ref: Publisher<FingertipRef>,
-        cmd: Subscriber<FingerJointVelRef>,
-        tip: Subscriber<FingertipState>,
-        _rt: Runtime,
+    fn joints(q: &FingerVector) -> FingerJointState {
+        FingerJointState::new(Header::default(), I as u32, q, &FingerVector::zeros())
     }
 
-    impl Rig {
-        fn new(test: &str) -> Self {
-            let rt = Runtime::new(&unique_domain(&format!("fgr-{test}")), "test").unwrap();
-            let model = HandArm::load_shipped().unwrap();
-            let core = FingerCore::new(&model, I, &Config::default()).unwrap();
-            let llc = LlcFinger::new(&rt, core, &Safety::default()).unwrap();
-            let n = rt.names().clone();
-            Self {
-                llc,
-                health: Health::new(),
-                js: rt.publisher(&n.finger_joint_state(I)).unwrap(),
-                tip_ref: rt.publisher(&n.finger_tip_ref(I)).unwrap(),
-                cmd: rt
-                    .subscriber(&n.finger_joint_vel_ref(I), InputKind::Sensor)
-                    .unwrap(),
-                tip: rt
-                    .subscriber(&n.finger_tip_state(I), InputKind::Sensor)
-                    .unwrap(),
-                _rt: rt,
-            }
-        }
-
-        fn cycle(&mut self, t: &Tick) -> (FingerJointVelRef, Option<FingertipState>) {
-            let before = self.tip.received();
-            assert_eq!(self.llc.cycle(t, &mut self.health).unwrap(), Flow::Continue);
-            let cmd = *self.cmd.latest().unwrap().expect("a command every cycle");
-            assert_eq!(cmd.header.stamp_ns, t.t_ns);
-            assert_eq!(cmd.finger, I as u32);
-            let tip = self.tip.latest().unwrap().copied();
-            let fresh = self.tip.received() > before;
-            (cmd, tip.filter(|_| fresh))
-        }
-
-        fn joints(&mut self, stamp: u64, q: &FingerVector) {
-            let s = FingerJointState::new(Header::default(), I as u32, q, &FingerVector::zeros());
-            self.js.publish(stamp, s).unwrap();
-        }
-
-        fn reference(&mut self, stamp: u64, x: &Vector3<f64>) {
-            let r = FingertipRef::new(Header::default(), I as u32, x, &Vector3::zeros());
-            self.tip_ref.publish(stamp, r).unwrap();
-        }
+    fn reference(x: &Vector3<f64>) -> FingertipRef {
+        FingertipRef::new(Header::default(), I as u32, x, &Vector3::zeros())
     }
 
     fn q0() -> FingerVector {
@@ -210,11 +161,11 @@ mod tests {
 
     #[test]
     fn holds_until_the_first_ref_then_tracks() {
-        let mut r = Rig::new("hold");
+        let mut r = rig("hold");
         let (cmd, tip) = r.cycle(&tick(0, 10 * MS));
         assert_eq!(cmd.q_dot_ref, [0.0; 4]);
         assert!(tip.is_none());
-        r.joints(11 * MS, &q0());
+        r.joints(11 * MS, joints(&q0()));
         let (cmd, tip) = r.cycle(&tick(1, 12 * MS));
         assert_eq!(cmd.q_dot_ref, [0.0; 4], "no ref yet: hold");
         let tip = tip.expect("tip_state from the first joint state on");
@@ -222,8 +173,8 @@ mod tests {
         assert_eq!(tip.finger, I as u32);
         // a ref 5 mm away along the palm frame's z: the tip moves toward it
         let target = x + Vector3::new(0.0, 0.0, 0.005);
-        r.reference(13 * MS, &target);
-        r.joints(13 * MS, &q0());
+        r.goal(13 * MS, reference(&target));
+        r.joints(13 * MS, joints(&q0()));
         let (cmd, _) = r.cycle(&tick(2, 14 * MS));
         let (_, j) = r.llc.core().tip_kinematics(&q0());
         let v = j * cmd.q_dot_ref_vec();
@@ -234,19 +185,19 @@ mod tests {
 
     #[test]
     fn nan_in_tip_ref_latches_safe_and_zero_output() {
-        let mut r = Rig::new("nan");
-        r.joints(MS, &q0());
+        let mut r = rig("nan");
+        r.joints(MS, joints(&q0()));
         let (_, tip) = r.cycle(&tick(0, 2 * MS));
         let x = tip.unwrap().position_vec() + Vector3::new(0.0, 0.004, 0.0);
-        r.reference(3 * MS, &x);
-        r.joints(3 * MS, &q0());
+        r.goal(3 * MS, reference(&x));
+        r.joints(3 * MS, joints(&q0()));
         let (cmd, _) = r.cycle(&tick(1, 4 * MS));
         assert!(
             cmd.q_dot_ref_vec().norm() > 1e-3,
             "tracking before the fault"
         );
-        r.reference(5 * MS, &Vector3::new(0.0, f64::NAN, 0.0));
-        r.joints(5 * MS, &q0());
+        r.goal(5 * MS, reference(&Vector3::new(0.0, f64::NAN, 0.0)));
+        r.joints(5 * MS, joints(&q0()));
         let (cmd, tip) = r.cycle(&tick(2, 6 * MS));
         assert_eq!(
             r.health.safe_reason(),
@@ -254,25 +205,25 @@ mod tests {
         );
         assert_eq!(cmd.q_dot_ref, [0.0; 4]);
         assert!(tip.is_some(), "tip state keeps going out");
-        r.reference(7 * MS, &x);
-        r.joints(7 * MS, &q0());
+        r.goal(7 * MS, reference(&x));
+        r.joints(7 * MS, joints(&q0()));
         let (cmd, _) = r.cycle(&tick(3, 8 * MS));
         assert_eq!(cmd.q_dot_ref, [0.0; 4], "SAFE is latched");
     }
 
     #[test]
     fn stale_joint_state_latches_safe() {
-        let mut r = Rig::new("stale");
-        r.joints(MS, &q0());
+        let mut r = rig("stale");
+        r.joints(MS, joints(&q0()));
         let (_, tip) = r.cycle(&tick(0, 2 * MS));
         let x = tip.unwrap().position_vec() + Vector3::new(0.003, 0.0, 0.0);
         let bound = Safety::default().joint_state_max_age_ms * MS;
         // the ref keeps coming, the joint state does not
-        r.reference(2 * MS, &x);
+        r.goal(2 * MS, reference(&x));
         let (cmd, _) = r.cycle(&tick(1, MS + bound));
         assert!(!r.health.is_safe(), "at the bound is still fresh");
         assert!(cmd.q_dot_ref_vec().norm() > 0.0);
-        r.reference(MS + bound, &x);
+        r.goal(MS + bound, reference(&x));
         let (cmd, tip) = r.cycle(&tick(2, MS + bound + 1));
         assert_eq!(
             r.health.safe_reason(),

@@ -8,7 +8,7 @@ fn main() -> ExitCode {
     match handarm_llc_finger::run(&cli) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("llc-finger: {:#}", anyhow::Error::from(e));
+            handarm_runtime::eprintln_quiet!("llc-finger: {:#}", anyhow::Error::from(e));
             ExitCode::FAILURE
         }
     }

@@ -1,6 +1,11 @@
 //! Test-only helpers shared by the handarm crates (dev-dependency only).
 //!
-//! - [`process`]: process-test helpers (unique domains, child guards, leftover files).
+//! - [`process`]: process-test helpers (unique domains, child guards, leftover files, a
+//!   watch on the files a domain creates in `/dev/shm`).
+//! - [`llc`]: the test harness of a low-level controller, generic over its `LlcTask`
+//!   (in-process rig, the binary as a process, allocation counting, benches).
+//! - [`props`]: property-test set-up (fixed seeds, postures within joint limits, the shipped
+//!   robot parsed once).
 //!
 //! [`CountingAlloc`] checks the house rule "no allocation in per-cycle calls": a test
 //! binary declares it as its global allocator (a global allocator must be declared in the
@@ -16,7 +21,9 @@
 //! and counts the allocations (`alloc`, `alloc_zeroed` and `realloc` calls) the current
 //! thread makes, so the test harness's own threads do not count.
 
+pub mod llc;
 pub mod process;
+pub mod props;
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;

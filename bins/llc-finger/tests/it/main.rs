@@ -9,4 +9,5 @@
 static A: handarm_testkit::CountingAlloc = handarm_testkit::CountingAlloc;
 
 mod alloc;
+mod plant;
 mod process;
