@@ -260,11 +260,12 @@ fn describe_foreign(bytes: &[u8]) -> String {
     }
 }
 
-/// Reads and decodes a recording.
+/// Reads, checks (every CRC the file carries, see [`crate::verify`]) and decodes a recording.
 ///
 /// Fails with [`ReportError::Unreadable`], [`ReportError::NotMcap`],
-/// [`ReportError::Truncated`], [`ReportError::Foreign`] (no `/task/state` channel, or no
-/// channel with a `handarm.` schema) or [`ReportError::BadMessage`].
+/// [`ReportError::Truncated`], [`ReportError::CrcMismatch`], [`ReportError::DamagedRecord`],
+/// [`ReportError::Foreign`] (no `/task/state` channel, or no channel with a `handarm.`
+/// schema) or [`ReportError::BadMessage`].
 pub fn read_run(path: &Path) -> Result<Run, ReportError> {
     let bytes = std::fs::read(path).map_err(|source| ReportError::Unreadable {
         path: path.to_owned(),
@@ -273,7 +274,7 @@ pub fn read_run(path: &Path) -> Result<Run, ReportError> {
     decode(path, &bytes)
 }
 
-/// Decodes a recording already in memory (`path` only names it in errors).
+/// Checks and decodes a recording already in memory (`path` only names it in errors).
 pub fn decode(path: &Path, bytes: &[u8]) -> Result<Run, ReportError> {
     if !bytes.starts_with(MAGIC) {
         return Err(ReportError::NotMcap {
@@ -292,6 +293,8 @@ pub fn decode(path: &Path, bytes: &[u8]) -> Result<Run, ReportError> {
             bytes.len()
         )));
     }
+
+    crate::verify::check_crcs(path, bytes)?;
 
     let mut run = Run {
         path: path.to_owned(),

@@ -30,6 +30,42 @@ pub enum ReportError {
         /// Where and how it ends.
         what: String,
     },
+    /// A CRC-32 the file carries does not match the bytes it covers: the file was damaged
+    /// after it was written.
+    #[error(
+        "{}: CRC mismatch in the {record} at byte {offset} ({covers}): the file says \
+         {expected:#010x}, the bytes give {computed:#010x}",
+        path.display()
+    )]
+    CrcMismatch {
+        /// The recording given.
+        path: PathBuf,
+        /// The record whose CRC failed: `chunk`, `attachment <name>`, the data or summary
+        /// section.
+        record: String,
+        /// Byte offset in the file of the record that holds the CRC (chunk, attachment,
+        /// DataEnd, Footer).
+        offset: u64,
+        /// What the CRC is computed over.
+        covers: String,
+        /// The CRC stored in the file.
+        expected: u32,
+        /// The CRC of the bytes as they are.
+        computed: u32,
+    },
+    /// A record whose CRC cannot even be computed: a chunk that does not decompress, or a
+    /// record too short for its own fields.
+    #[error("{}: the {record} at byte {offset} is damaged: {what}", path.display())]
+    DamagedRecord {
+        /// The recording given.
+        path: PathBuf,
+        /// The record: `chunk`, `attachment`, `DataEnd record`, `Footer`.
+        record: String,
+        /// Byte offset of the record in the file.
+        offset: u64,
+        /// What is wrong with it.
+        what: String,
+    },
     /// A valid MCAP file that is not a handarm run (none of our channels).
     #[error("{} is not a handarm recording: {what}", path.display())]
     Foreign {
@@ -71,12 +107,14 @@ pub enum ReportError {
 
 impl ReportError {
     /// The process exit code: 2 for a recording that cannot be used (unreadable, not MCAP,
-    /// truncated, foreign, undecodable), 1 for a failure writing the report.
+    /// truncated, damaged, foreign, undecodable), 1 for a failure writing the report.
     pub fn exit_code(&self) -> u8 {
         match self {
             ReportError::Unreadable { .. }
             | ReportError::NotMcap { .. }
             | ReportError::Truncated { .. }
+            | ReportError::CrcMismatch { .. }
+            | ReportError::DamagedRecord { .. }
             | ReportError::Foreign { .. }
             | ReportError::BadMessage { .. } => 2,
             ReportError::Write { .. } | ReportError::Plot { .. } => 1,

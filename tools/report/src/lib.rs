@@ -18,8 +18,9 @@
 //! Orientation is shown as the axis-angle vector theta u (frame 0), as in Fig. 2.6; the
 //! rotation error as rho, the axis-angle vector of `R R_ref^T`, the convention of the MLC.
 //!
-//! Exit codes: 0 done, 2 the recording cannot be used (unreadable, not MCAP, truncated,
-//! not a handarm run, undecodable message), 1 writing the report failed.
+//! Exit codes: 0 done, 2 the recording cannot be used (unreadable, not MCAP, truncated, a
+//! CRC that does not match or a damaged record, not a handarm run, undecodable message), 1
+//! writing the report failed. The CRCs are checked before anything is decoded or written.
 
 pub mod analysis;
 pub mod data;
@@ -27,6 +28,7 @@ mod error;
 pub mod figures;
 pub mod plot;
 pub mod report;
+pub mod verify;
 
 use std::path::{Path, PathBuf};
 

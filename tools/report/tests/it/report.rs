@@ -2,12 +2,10 @@
 //! report.md links them all, phases and distances come out right, and truncated or foreign
 //! files fail with exit code 2 and a message naming the file.
 
-mod common;
-
 use std::path::Path;
 use std::process::Command;
 
-use common::{Options, PHASES, scratch, write_fixture};
+use crate::common::{self, Options, PHASES, scratch, write_fixture};
 use handarm_report::{analysis, data, figures};
 
 fn crc32(bytes: &[u8]) -> u32 {
@@ -297,7 +295,7 @@ fn decoded_series_and_derived_quantities_match_the_fixture() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-fn report_bin(args: &[&std::ffi::OsStr]) -> (i32, String, String) {
+pub(crate) fn report_bin(args: &[&std::ffi::OsStr]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_handarm-report"))
         .args(args)
         .output()

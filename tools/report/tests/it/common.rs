@@ -53,6 +53,9 @@ pub(crate) struct Options {
     pub(crate) task_attachment: bool,
     /// the `/task/state` channel
     pub(crate) task_state: bool,
+    /// every CRC the format defines (chunks, attachments, data and summary sections), as
+    /// the recorder writes them; without, each is zero ("not computed")
+    pub(crate) crcs: bool,
 }
 
 impl Default for Options {
@@ -61,6 +64,7 @@ impl Default for Options {
             summary: true,
             task_attachment: true,
             task_state: true,
+            crcs: true,
         }
     }
 }
@@ -172,6 +176,10 @@ pub(crate) fn write_fixture(path: &Path, opts: Options) {
     let w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .chunk_size(Some(256 * 1024))
+        .calculate_chunk_crcs(opts.crcs)
+        .calculate_attachment_crcs(opts.crcs)
+        .calculate_data_section_crc(opts.crcs)
+        .calculate_summary_section_crc(opts.crcs)
         .create(BufWriter::new(file))
         .unwrap();
     let mut w = W {

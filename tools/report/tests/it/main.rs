@@ -1,0 +1,5 @@
+//! The report tool's integration tests: one binary, one module per concern.
+
+mod common;
+mod crc;
+mod report;
