@@ -10,6 +10,10 @@
 //!   `hw/finger/<i>/sensors` and publishes the duty of the servos' velocity loops on
 //!   `hw/finger/<i>/motor_cmd`, as process `dxl-emu-<i>` (real-time mode only).
 //!
+//! With `--check` it loads and validates the bus file, the servo model, the injections and
+//! its mode's inputs (standalone: the robot files and the scene, as plant-sim does), says
+//! `dxl-emu-<i>: inputs valid` and ends before the pseudo-terminal or the domain exists.
+//!
 //! Wire time: an instruction's replies go out when they would have arrived on a real bus
 //! at the configured baud rate: after the instruction's own bytes (10 bits each), each
 //! servo's Return Delay Time, and each reply's bytes, one after the other; a SYNC WRITE
@@ -357,6 +361,16 @@ pub fn run(cli: &Cli) -> Result<(), EmuError> {
     let bus = BusConfig::load(&cli.bus)?;
     let emu = EmuConfig::load_or_default(cli.emu_config.as_deref())?;
     let inject = injection(cli)?;
+    if cli.rt.check {
+        // the inputs of the mode asked for; no port, no domain, no signal handlers
+        if cli.plant_link {
+            bridge_clock(cli)?;
+        } else {
+            standalone_world(cli)?;
+        }
+        handarm_runtime::eprintln_quiet!("{}: inputs valid", process_name(cli.finger));
+        return Ok(());
+    }
     let bank = Arc::new(Mutex::new(ServoBank::new(&bus, emu.servo, inject.clone())));
     let stats = Arc::new(Mutex::new(BusStats::new()));
     let mut pty = crate::pty::Pty::open()?;
@@ -365,11 +379,7 @@ pub fn run(cli: &Cli) -> Result<(), EmuError> {
 
     // bridge: the process (signals, status) exists before the port appears
     let mut process = if cli.plant_link {
-        if cli.rt.clock != ClockMode::Realtime {
-            return Err(EmuError::Usage(
-                "--plant-link runs in real-time mode only (a serial bus has no lockstep)",
-            ));
-        }
+        bridge_clock(cli)?;
         Some(Process::new(&process_name(cli.finger), &cli.rt)?)
     } else {
         None
@@ -436,6 +446,16 @@ pub fn run(cli: &Cli) -> Result<(), EmuError> {
     }
     drop(pty);
     result
+}
+
+/// Bridge mode runs on the real-time clock only.
+fn bridge_clock(cli: &Cli) -> Result<(), EmuError> {
+    if cli.rt.clock != ClockMode::Realtime {
+        return Err(EmuError::Usage(
+            "--plant-link runs in real-time mode only (a serial bus has no lockstep)",
+        ));
+    }
+    Ok(())
 }
 
 /// How long bridge mode waits for plant-sim's first `hw/finger/<i>/sensors` sample.
@@ -529,15 +549,7 @@ struct Standalone {
 /// Standalone mode: builds the plant and loads finger `--finger`'s start state into the
 /// servos' present state.
 fn standalone_plant(cli: &Cli, bank: &Mutex<ServoBank>) -> Result<Standalone, EmuError> {
-    let scene = cli.scene.as_ref().ok_or(EmuError::Usage(
-        "standalone mode needs --scene (or use --plant-link)",
-    ))?;
-    let model = handarm_model::HandArm::load(
-        &path_or_shipped(&cli.robot_urdf, "robots/handarm.urdf"),
-        &path_or_shipped(&cli.robot_tendons, "robots/handarm.toml"),
-    )?;
-    let scene = handarm_plant::Scene::load(scene)?;
-    let mut plant = handarm_plant::Plant::new(&model, &scene)?;
+    let mut plant = standalone_world(cli)?;
     plant.sample_sensors();
     let hold: [[f64; 5]; 4] = std::array::from_fn(|i| plant.finger_sensors(i).motor_angles);
     let s = plant.finger_sensors(cli.finger);
@@ -547,6 +559,21 @@ fn standalone_plant(cli: &Cli, bank: &Mutex<ServoBank>) -> Result<Standalone, Em
     }
     drop(b);
     Ok(Standalone { plant, hold })
+}
+
+/// Standalone mode's plant: the robot files and `--scene` loaded and validated as plant-sim
+/// does (the scene's bounds, its contacts and stops against the step and the robot).
+fn standalone_world(cli: &Cli) -> Result<handarm_plant::Plant, EmuError> {
+    let path = cli.scene.as_ref().ok_or(EmuError::Usage(
+        "standalone mode needs --scene (or use --plant-link)",
+    ))?;
+    let model = handarm_model::HandArm::load(
+        &path_or_shipped(&cli.robot_urdf, "robots/handarm.urdf"),
+        &path_or_shipped(&cli.robot_tendons, "robots/handarm.toml"),
+    )?;
+    let scene = handarm_plant::Scene::load(path)?;
+    scene.validate_with_robot(&path.display().to_string(), &model)?;
+    Ok(handarm_plant::Plant::new(&model, &scene)?)
 }
 
 fn run_standalone(

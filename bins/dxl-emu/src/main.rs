@@ -9,7 +9,7 @@ fn main() -> ExitCode {
     match handarm_dxl_emu::run(&cli).map_err(anyhow::Error::from) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("dxl-emu {}: error: {e:#}", cli.finger);
+            handarm_runtime::eprintln_quiet!("dxl-emu {}: error: {e:#}", cli.finger);
             ExitCode::FAILURE
         }
     }

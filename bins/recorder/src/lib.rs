@@ -197,8 +197,18 @@ pub fn summary_text(run_dir: &Path, clock: ClockMode) -> Option<String> {
     serde_json::to_string_pretty(&doc).ok()
 }
 
-/// Records a run until SIGINT/SIGTERM (or, lockstep, the master going away).
-pub fn run(cli: &Cli) -> Result<RecordingStats, RecorderError> {
+/// What a recording is made of, loaded and validated before the process joins the domain.
+struct Inputs {
+    tree: tf::FrameTree,
+    scene: Option<scene::SceneView>,
+    attachments: Vec<writer::AttachmentSpec>,
+    /// drain rate, Hz
+    rate: f64,
+}
+
+/// Loads the robot description, the scene view, the frame tree and every attachment, and
+/// checks the rates (in lockstep the drain rate must divide the tick rate).
+fn inputs(cli: &Cli) -> Result<Inputs, RecorderError> {
     let model = HandArm::load(&cli.robot_urdf, &cli.robot_tendons)?;
     let scene = cli
         .scene
@@ -221,11 +231,38 @@ pub fn run(cli: &Cli) -> Result<RecordingStats, RecorderError> {
             data: read(p, "reading the attachment")?,
         });
     }
-    let clock = cli.rt.clock;
-    let rate = match clock {
+    let rate = match cli.rt.clock {
         ClockMode::Realtime => cli.rt.rate_or(REALTIME_HZ),
-        ClockMode::Lockstep => cli.rt.rate_or(cli.rt.tick_rate / f64::from(DRAIN_TICKS)),
+        ClockMode::Lockstep => {
+            let rate = cli.rt.rate_or(cli.rt.tick_rate / f64::from(DRAIN_TICKS));
+            cli.rt.period_ticks(rate)?;
+            rate
+        }
     };
+    Ok(Inputs {
+        tree,
+        scene,
+        attachments,
+        rate,
+    })
+}
+
+/// `--check`: the robot description, the scene view, the frame tree, every attachment and
+/// the rates, loaded and validated as [`run`] does before it joins the domain; nothing is
+/// created or written.
+pub fn check(cli: &Cli) -> Result<(), RecorderError> {
+    inputs(cli).map(|_| ())
+}
+
+/// Records a run until SIGINT/SIGTERM (or, lockstep, the master going away).
+pub fn run(cli: &Cli) -> Result<RecordingStats, RecorderError> {
+    let Inputs {
+        tree,
+        scene,
+        attachments,
+        rate,
+    } = inputs(cli)?;
+    let clock = cli.rt.clock;
 
     let mut p = Process::new(PROCESS_NAME, &cli.rt)?;
     let rt = p.runtime().clone();

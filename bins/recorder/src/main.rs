@@ -6,12 +6,27 @@ use std::process::ExitCode;
 fn main() -> ExitCode {
     let cli = handarm_recorder::Cli::parse();
     if let Err(e) = handarm_runtime::init_tracing(cli.rt.log_format) {
-        eprintln!("recorder: {:#}", anyhow::Error::from(e));
+        handarm_runtime::eprintln_quiet!("recorder: {:#}", anyhow::Error::from(e));
         return ExitCode::FAILURE;
+    }
+    if cli.rt.check {
+        return match handarm_recorder::check(&cli) {
+            Ok(()) => {
+                handarm_runtime::eprintln_quiet!(
+                    "{}: inputs valid",
+                    handarm_recorder::PROCESS_NAME
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                handarm_runtime::eprintln_quiet!("recorder: {:#}", anyhow::Error::from(e));
+                ExitCode::FAILURE
+            }
+        };
     }
     match handarm_recorder::run(&cli) {
         Ok(stats) => {
-            eprintln!(
+            handarm_runtime::eprintln_quiet!(
                 "recorder: {} messages ({} lost) and {} /tf transforms in {}",
                 stats.messages(),
                 stats.lost(),
@@ -21,7 +36,7 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("recorder: {:#}", anyhow::Error::from(e));
+            handarm_runtime::eprintln_quiet!("recorder: {:#}", anyhow::Error::from(e));
             ExitCode::FAILURE
         }
     }

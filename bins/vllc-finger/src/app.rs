@@ -80,8 +80,20 @@ fn to_runtime(e: VllcError, cycle: u64) -> RuntimeError {
 /// Loads everything, then runs the finger's VLLC on the backend of the config's
 /// `[hardware]` section (the simulated finger, [`SimFinger`], by default; a Dynamixel bus,
 /// [`DxlFinger`]) until a signal, the end of lockstep, or a fatal error.
+///
+/// With `--check` it only loads and validates the inputs ([`check`]) and returns an empty
+/// summary.
 pub fn run(cli: &Cli) -> Result<RunSummary, VllcError> {
     let config = Config::load_or_default(cli.config.as_deref())?;
+    if cli.rt.check {
+        check(cli, &config)?;
+        handarm_runtime::eprintln_quiet!("{}: inputs valid", process_name(cli.finger));
+        return Ok(RunSummary {
+            cycles: 0,
+            overruns: 0,
+            safe: None,
+        });
+    }
     match config.hardware.backend {
         Backend::Sim => run_with(cli, |rt, finger, safety| {
             SimFinger::new(
@@ -92,24 +104,7 @@ pub fn run(cli: &Cli) -> Result<RunSummary, VllcError> {
             )
         }),
         Backend::Dynamixel => {
-            if cli.rt.clock != ClockMode::Realtime {
-                return Err(VllcError::Hardware {
-                    finger: cli.finger,
-                    backend: "dynamixel",
-                    what: "a servo bus runs in real time only (--clock realtime)".into(),
-                });
-            }
-            let bus_file = config.hardware.bus.clone().unwrap_or_default();
-            let bus = BusConfig::load(&bus_file).map_err(|e| VllcError::Hardware {
-                finger: cli.finger,
-                backend: "dynamixel",
-                what: format!(
-                    "{e}: {}",
-                    std::error::Error::source(&e)
-                        .map(|s| s.to_string())
-                        .unwrap_or_default()
-                ),
-            })?;
+            let bus = dynamixel_bus(cli, &config)?;
             let exit_after = config.hardware.exit_after_fault_s;
             let stats = cli.bus_stats.clone();
             let open = move |finger, safety: &SafetyConfig| {
@@ -133,6 +128,48 @@ pub fn run(cli: &Cli) -> Result<RunSummary, VllcError> {
             }
         }
     }
+}
+
+/// The bus file of the Dynamixel backend, loaded and validated; the bus runs in real time
+/// only.
+fn dynamixel_bus(cli: &Cli, config: &Config) -> Result<BusConfig, VllcError> {
+    if cli.rt.clock != ClockMode::Realtime {
+        return Err(VllcError::Hardware {
+            finger: cli.finger,
+            backend: "dynamixel",
+            what: "a servo bus runs in real time only (--clock realtime)".into(),
+        });
+    }
+    let bus_file = config.hardware.bus.clone().unwrap_or_default();
+    BusConfig::load(&bus_file).map_err(|e| VllcError::Hardware {
+        finger: cli.finger,
+        backend: "dynamixel",
+        what: format!(
+            "{e}: {}",
+            std::error::Error::source(&e)
+                .map(|s| s.to_string())
+                .unwrap_or_default()
+        ),
+    })
+}
+
+/// `--check`: the finger index, the robot description, the finger's VLLC built from it and
+/// `config` (which checks the gains), the bus file of a Dynamixel backend and, in lockstep,
+/// the rate against the tick rate; nothing joins the domain or opens a port.
+pub fn check(cli: &Cli, config: &Config) -> Result<(), VllcError> {
+    let finger = cli.finger;
+    if finger >= 4 {
+        return Err(VllcError::Finger { finger });
+    }
+    let model = HandArm::load(&cli.robot_urdf, &cli.robot_tendons)?;
+    FingerVllc::from_model(&model, finger, config)?;
+    if config.hardware.backend == Backend::Dynamixel {
+        dynamixel_bus(cli, config)?;
+    }
+    if cli.rt.clock == ClockMode::Lockstep {
+        cli.rt.period_ticks(cli.rt.rate_or(DEFAULT_RATE_HZ))?;
+    }
+    Ok(())
 }
 
 /// [`run`] with the backend `open` builds (on the process's runtime, for `finger`, with the

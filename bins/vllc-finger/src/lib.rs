@@ -27,7 +27,7 @@ pub mod hardware;
 pub mod joint_sensors;
 pub mod sim;
 
-pub use app::{Cli, DEFAULT_RATE_HZ, process_name, run, run_with};
+pub use app::{Cli, DEFAULT_RATE_HZ, check, process_name, run, run_with};
 pub use config::{
     Backend, Config, EstimatorConfig, HardwareConfig, JointSensors, SafetyConfig, default_gains,
 };

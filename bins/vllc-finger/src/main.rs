@@ -9,7 +9,7 @@ fn main() -> ExitCode {
     match handarm_vllc_finger::run(&cli).map_err(anyhow::Error::from) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("vllc-finger {}: error: {e:#}", cli.finger);
+            handarm_runtime::eprintln_quiet!("vllc-finger {}: error: {e:#}", cli.finger);
             ExitCode::FAILURE
         }
     }

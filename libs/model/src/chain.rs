@@ -14,6 +14,7 @@ use nalgebra::{
     Isometry3, Matrix3, Matrix6, SMatrix, SVector, Translation3, Unit, UnitQuaternion, Vector3,
 };
 
+use crate::bounds::{JOINT_EFFORT, JOINT_POSITION, JOINT_VELOCITY};
 use crate::error::ModelError;
 
 /// Limits of one revolute joint, as in the URDF `<limit>` element.
@@ -30,28 +31,28 @@ pub struct JointLimit {
 }
 
 impl JointLimit {
-    /// Checks lower <= upper, finite bounds and positive velocity/effort; `what` names the
-    /// joint in the error.
+    /// Checks the bounds within [`JOINT_POSITION`] and ordered, the velocity within
+    /// [`JOINT_VELOCITY`] and the effort within [`JOINT_EFFORT`]; `what` names the joint in
+    /// the error.
     pub fn validate(&self, file: &str, what: &str) -> Result<(), ModelError> {
         let bad = |reason: String| ModelError::BadLimit {
             file: file.to_owned(),
             joint: what.to_owned(),
             reason,
         };
-        if !(self.lower.is_finite() && self.upper.is_finite()) {
-            return Err(bad(format!(
-                "non-finite bounds [{}, {}]",
-                self.lower, self.upper
-            )));
+        let checks = [
+            (JOINT_POSITION, "limit.lower", self.lower),
+            (JOINT_POSITION, "limit.upper", self.upper),
+            (JOINT_VELOCITY, "limit.velocity", self.velocity),
+            (JOINT_EFFORT, "limit.effort", self.effort),
+        ];
+        for (bound, field, v) in checks {
+            if let Some(e) = bound.check(field, v) {
+                return Err(bad(e));
+            }
         }
         if self.lower > self.upper {
             return Err(bad(format!("lower {} > upper {}", self.lower, self.upper)));
-        }
-        if !(self.velocity.is_finite() && self.velocity > 0.0) {
-            return Err(bad(format!("velocity limit {} is not > 0", self.velocity)));
-        }
-        if !(self.effort.is_finite() && self.effort > 0.0) {
-            return Err(bad(format!("effort limit {} is not > 0", self.effort)));
         }
         Ok(())
     }

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Matrix3, SMatrix, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
+use crate::bounds::{ANGLE, JOINT_OFFSET, LINK_COM, LINK_MASS, LINK_RADIUS_M, num};
 use crate::chain::{Chain, JointLimit};
 use crate::error::ModelError;
 use crate::tendons::{FINGER_JOINTS, FingerTendons, MOTORS, MotorModel, TENDONS};
@@ -162,11 +163,20 @@ impl<'a> Graph<'a> {
                     });
                 }
             }
+            validate_origin(file, &format!("joint `{}`", j.name), "origin", &j.origin)?;
             match j.joint_type {
                 urdf_rs::JointType::Revolute => {
                     let lim = limit_of(j);
                     lim.validate(file, &j.name)?;
-                    if Vector3::from(j.axis.xyz.0).norm() < 1e-12 {
+                    let axis = Vector3::from(j.axis.xyz.0);
+                    if !axis.iter().all(|v| v.is_finite()) {
+                        return Err(ModelError::BadValue {
+                            file: file.to_owned(),
+                            element: format!("joint `{}` axis", j.name),
+                            reason: format!("axis = {:?}: must be finite", j.axis.xyz.0),
+                        });
+                    }
+                    if axis.norm() < 1e-12 {
                         return Err(ModelError::BadValue {
                             file: file.to_owned(),
                             element: format!("joint `{}` axis", j.name),
@@ -328,9 +338,11 @@ fn inertia_of(l: &urdf_rs::Link) -> RigidInertia {
 /// URDF consumers check the triangle inequality exactly, so a shipped file keeps a margin.
 pub const INERTIA_TOLERANCE: f64 = 1e-12;
 
-/// A link's mass is finite and not negative; a link with mass has a symmetric positive
-/// definite inertia whose principal moments obey the triangle inequality (a + b >= c for
-/// every ordering: no real body breaks it), within [`INERTIA_TOLERANCE`].
+/// A link's mass is within [`LINK_MASS`], its centre of mass within [`LINK_COM`] of its
+/// frame; a link with mass has a symmetric positive definite inertia whose principal moments
+/// obey the triangle inequality (a + b >= c for every ordering: no real body breaks it),
+/// within [`INERTIA_TOLERANCE`], and none exceeds the mass at [`LINK_RADIUS_M`]; a massless
+/// link has no inertia.
 fn validate_inertial(file: &str, l: &urdf_rs::Link) -> Result<(), ModelError> {
     let bad = |reason: String| ModelError::BadInertia {
         file: file.to_owned(),
@@ -338,8 +350,19 @@ fn validate_inertial(file: &str, l: &urdf_rs::Link) -> Result<(), ModelError> {
         reason,
     };
     let m = l.inertial.mass.value;
-    if !(m.is_finite() && m >= 0.0) {
-        return Err(bad(format!("mass {m} kg: allowed is a finite mass >= 0")));
+    if let Some(e) = LINK_MASS.check("mass", m) {
+        return Err(bad(e));
+    }
+    let o = &l.inertial.origin;
+    for (i, &v) in o.xyz.0.iter().enumerate() {
+        if let Some(e) = LINK_COM.check(&format!("inertial.origin.xyz[{i}]"), v) {
+            return Err(bad(e));
+        }
+    }
+    for (i, &v) in o.rpy.0.iter().enumerate() {
+        if let Some(e) = ANGLE.check(&format!("inertial.origin.rpy[{i}]"), v) {
+            return Err(bad(e));
+        }
     }
     let i = &l.inertial.inertia;
     let parts = [
@@ -360,6 +383,18 @@ fn validate_inertial(file: &str, l: &urdf_rs::Link) -> Result<(), ModelError> {
     ev.sort_by(f64::total_cmp);
     let (a, b, c) = (ev[0], ev[1], ev[2]);
     let tol = INERTIA_TOLERANCE * c.abs().max(f64::MIN_POSITIVE);
+    // no part of the link is further than LINK_RADIUS_M from its centre of mass
+    let most = m * LINK_RADIUS_M * LINK_RADIUS_M;
+    if c > most * (1.0 + INERTIA_TOLERANCE) {
+        return Err(bad(format!(
+            "principal moment = {} kg m^2 of a {} kg link: must be within [0, {}] kg m^2 (its \
+             mass at {LINK_RADIUS_M} m from its centre of mass, the largest a link of this robot \
+             spans)",
+            num(c),
+            num(m),
+            num(most)
+        )));
+    }
     if m == 0.0 {
         // a massless frame link: no inertia of its own beyond round-off
         if a < -tol {
@@ -383,6 +418,32 @@ fn validate_inertial(file: &str, l: &urdf_rs::Link) -> Result<(), ModelError> {
              {INERTIA_TOLERANCE:e} x the largest moment)",
             a + b
         )));
+    }
+    Ok(())
+}
+
+/// A pose's offset within [`JOINT_OFFSET`] and its angles within [`ANGLE`]; `element`
+/// (e.g. ``joint `x` ``) and `what` (`origin`) name it in the error.
+fn validate_origin(
+    file: &str,
+    element: &str,
+    what: &str,
+    p: &urdf_rs::Pose,
+) -> Result<(), ModelError> {
+    let bad = |reason: String| ModelError::BadValue {
+        file: file.to_owned(),
+        element: element.to_owned(),
+        reason,
+    };
+    for (i, &v) in p.xyz.0.iter().enumerate() {
+        if let Some(e) = JOINT_OFFSET.check(&format!("{what}.xyz[{i}]"), v) {
+            return Err(bad(e));
+        }
+    }
+    for (i, &v) in p.rpy.0.iter().enumerate() {
+        if let Some(e) = ANGLE.check(&format!("{what}.rpy[{i}]"), v) {
+            return Err(bad(e));
+        }
     }
     Ok(())
 }

@@ -16,7 +16,9 @@
 //!   poses, energies; all per-cycle calls use a preallocated [`TreeWorkspace`].
 //! - [`cli`]: the `handarm-model` command line (check, fk, jacobian, gravity, mass).
 //!
-//! Every error is a [`ModelError`] naming file, element and defect.
+//! Every error is a [`ModelError`] naming file, element and defect; the plausible range of
+//! every physical figure is in [`bounds`].
+pub mod bounds;
 pub mod chain;
 pub mod cli;
 pub mod description;

@@ -14,6 +14,11 @@
 use nalgebra::{Matrix3, SMatrix, SVector, Vector4};
 use serde::Deserialize;
 
+use crate::bounds::{
+    MOTOR_COULOMB, MOTOR_GEAR_RATIO, MOTOR_GEARBOX_INERTIA, MOTOR_NO_LOAD_SPEED,
+    MOTOR_ROTOR_INERTIA, MOTOR_STALL_TORQUE, MOTOR_VISCOUS, MOTOR_VOLTAGE, TENDON_ARM,
+    TENDON_PRETENSION, TENDON_STIFFNESS,
+};
 use crate::error::ModelError;
 
 /// Number of joints per finger.
@@ -101,21 +106,28 @@ impl FingerTendons {
             element: format!("finger `{finger}`: {element}"),
             reason,
         };
-        if a.iter().chain(b.iter()).any(|x| !x.is_finite()) {
-            return Err(value("a/b", "non-finite entry".into()));
+        for (name, rows, cols, m) in [
+            ("a", TENDONS, FINGER_JOINTS, a.as_slice()),
+            ("b", TENDONS, MOTORS, b.as_slice()),
+        ] {
+            // nalgebra stores by columns
+            for c in 0..cols {
+                for r in 0..rows {
+                    let field = format!("{name}[{r}][{c}]");
+                    if let Some(e) = TENDON_ARM.check(&field, m[c * rows + r]) {
+                        return Err(value(&field, e));
+                    }
+                }
+            }
         }
         for (i, (&k, &p)) in stiffness.iter().zip(&pretension).enumerate() {
-            if !(k.is_finite() && k > 0.0) {
-                return Err(value(
-                    "stiffness",
-                    format!("T{} stiffness {k} is not > 0", i + 1),
-                ));
+            let field = format!("stiffness[{i}]");
+            if let Some(e) = TENDON_STIFFNESS.check(&format!("{field} (T{})", i + 1), k) {
+                return Err(value(&field, e));
             }
-            if !(p.is_finite() && p > 0.0) {
-                return Err(value(
-                    "pretension",
-                    format!("T{} pretension {p} is not > 0", i + 1),
-                ));
+            let field = format!("pretension[{i}]");
+            if let Some(e) = TENDON_PRETENSION.check(&format!("{field} (T{})", i + 1), p) {
+                return Err(value(&field, e));
             }
         }
         // full column rank of A (4.61) and B (4.62)
@@ -328,25 +340,24 @@ impl MotorModel {
         self.stall_torque * u.clamp(-1.0, 1.0) - self.torque_speed_slope() * w
     }
 
-    /// Checks every figure is finite and positive (friction may be zero).
+    /// Checks every figure within its range ([`crate::bounds`]).
     pub fn validate(&self, file: &str) -> Result<(), ModelError> {
         let fields = [
-            ("supply_voltage", self.supply_voltage, false),
-            ("stall_torque", self.stall_torque, false),
-            ("no_load_speed", self.no_load_speed, false),
-            ("gear_ratio", self.gear_ratio, false),
-            ("rotor_inertia", self.rotor_inertia, false),
-            ("gearbox_inertia", self.gearbox_inertia, true),
-            ("viscous_friction", self.viscous_friction, true),
-            ("coulomb_friction", self.coulomb_friction, true),
+            (MOTOR_VOLTAGE, self.supply_voltage),
+            (MOTOR_STALL_TORQUE, self.stall_torque),
+            (MOTOR_NO_LOAD_SPEED, self.no_load_speed),
+            (MOTOR_GEAR_RATIO, self.gear_ratio),
+            (MOTOR_ROTOR_INERTIA, self.rotor_inertia),
+            (MOTOR_GEARBOX_INERTIA, self.gearbox_inertia),
+            (MOTOR_VISCOUS, self.viscous_friction),
+            (MOTOR_COULOMB, self.coulomb_friction),
         ];
-        for (name, v, zero_ok) in fields {
-            let ok = v.is_finite() && (v > 0.0 || (zero_ok && v == 0.0));
-            if !ok {
+        for (bound, v) in fields {
+            if let Some(reason) = bound.check(bound.field, v) {
                 return Err(ModelError::BadValue {
                     file: file.to_owned(),
-                    element: format!("motor.{name}"),
-                    reason: format!("{v} is not {}", if zero_ok { ">= 0" } else { "> 0" }),
+                    element: bound.field.to_owned(),
+                    reason,
                 });
             }
         }

@@ -8,7 +8,9 @@
 #[global_allocator]
 static A: handarm_testkit::CountingAlloc = handarm_testkit::CountingAlloc;
 
+mod check;
 mod common;
 mod no_alloc;
 mod plant;
 mod process;
+mod scene_bounds;

@@ -2,5 +2,6 @@
 //! 2; nextest still runs every test in its own process). Each module was one
 //! test file; a new test file goes here as a module.
 
+mod check;
 mod cli;
 mod threads;

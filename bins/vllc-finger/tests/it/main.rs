@@ -11,6 +11,7 @@ static A: handarm_testkit::CountingAlloc = handarm_testkit::CountingAlloc;
 mod common;
 
 mod alloc;
+mod check;
 mod configs;
 mod dynamixel;
 mod joint_sensors;

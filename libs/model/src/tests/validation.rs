@@ -317,3 +317,117 @@ fn every_shipped_inertia_keeps_the_triangle_inequality_exactly() {
         );
     }
 }
+
+/// The error of the broken copy must be of `kind`, and its text must hold every part.
+fn refused(c: &Copy, parts: &[&str]) -> ModelError {
+    let e = load(c);
+    let text = e.to_string();
+    for p in parts {
+        assert!(text.contains(p), "`{p}` missing from: {text}");
+    }
+    e
+}
+
+#[test]
+fn a_link_mass_of_1e30_is_refused_naming_file_link_value_and_range() {
+    let c = broken(true, "<mass value=\"0.4\"/>", "<mass value=\"1e30\"/>");
+    let file = c.urdf.display().to_string();
+    let e = refused(&c, &[&file, "palm", "mass = 1e30 kg", "[0, 50] kg"]);
+    assert!(
+        matches!(&e, ModelError::BadInertia { link, .. } if link == "palm"),
+        "{e:?}"
+    );
+    let c = broken(true, "<mass value=\"0.4\"/>", "<mass value=\"NaN\"/>");
+    refused(&c, &["palm", "mass = NaN kg", "[0, 50] kg"]);
+}
+
+#[test]
+fn an_inertia_beyond_the_mass_at_the_links_radius_is_refused() {
+    // 0.4 kg cannot have 10 kg m^2: that is its mass 5 m from the axis
+    let c = broken(
+        true,
+        "ixx=\"0.000346666667\" ixy=\"0\" ixz=\"0\" iyy=\"0.000283333333\" iyz=\"0\" izz=\"0.000603333333\"",
+        "ixx=\"10\" ixy=\"0\" ixz=\"0\" iyy=\"10\" iyz=\"0\" izz=\"10\"",
+    );
+    refused(
+        &c,
+        &["palm", "principal moment = 10 kg m^2", "[0, 0.4] kg m^2"],
+    );
+    // a centre of mass 100 m off its link frame
+    let c = broken(
+        true,
+        "<origin xyz=\"0.0 0.0 -0.01\" rpy=\"0.0 0.0 0.0\"/>\n      <mass value=\"0.4\"/>",
+        "<origin xyz=\"100 0.0 -0.01\" rpy=\"0.0 0.0 0.0\"/>\n      <mass value=\"0.4\"/>",
+    );
+    refused(&c, &["inertial.origin.xyz[0] = 100 m", "[-1, 1] m"]);
+}
+
+#[test]
+fn joint_limits_and_offsets_out_of_range_are_refused_naming_the_joint_and_field() {
+    let cases: [(&str, &str, &[&str]); 4] = [
+        (
+            "lower=\"-0.35\" upper=\"0.35\" velocity=\"4.0\"",
+            "lower=\"-0.35\" upper=\"0.35\" velocity=\"0\"",
+            &[
+                "index_joint1",
+                "limit.velocity = 0 rad/s",
+                "[0.001, 50] rad/s",
+            ],
+        ),
+        (
+            "lower=\"-0.35\" upper=\"0.35\" velocity=\"4.0\" effort=\"0.15\"",
+            "lower=\"-0.35\" upper=\"0.35\" velocity=\"4.0\" effort=\"1e9\"",
+            &["index_joint1", "limit.effort = 1e9 N m", "[0.001, 500] N m"],
+        ),
+        (
+            "lower=\"-0.35\" upper=\"0.35\"",
+            "lower=\"-1e3\" upper=\"0.35\"",
+            &["index_joint1", "limit.lower = -1000 rad", "[-6.3, 6.3] rad"],
+        ),
+        (
+            "lower=\"-0.35\" upper=\"0.35\"",
+            "lower=\"-0.35\" upper=\"inf\"",
+            &["index_joint1", "limit.upper = inf rad"],
+        ),
+    ];
+    for (from, to, parts) in cases {
+        let c = broken(true, from, to);
+        let e = refused(&c, parts);
+        assert!(matches!(&e, ModelError::BadLimit { .. }), "{e:?}");
+    }
+}
+
+#[test]
+fn tendon_and_motor_figures_out_of_range_are_refused_naming_finger_and_field() {
+    let c = broken(
+        false,
+        "stiffness = [2.0e4, 2.0e4,",
+        "stiffness = [2.0e4, 1e30,",
+    );
+    let file = c.toml.display().to_string();
+    refused(
+        &c,
+        &[&file, "thumb", "stiffness[1]", "1e30 N/m", "[100, 1e7] N/m"],
+    );
+    let c = broken(
+        false,
+        "  [ 0.008,  0.0,    0.0,    0.0,    0.0  ],",
+        "  [ 8.0,  0.0,    0.0,    0.0,    0.0  ],",
+    );
+    refused(&c, &["thumb", "b[0][0] = 8 m", "[-0.05, 0.05] m"]);
+    let c = broken(false, "gear_ratio = 110.0", "gear_ratio = 0.5");
+    refused(
+        &c,
+        &["motor.gear_ratio", "motor.gear_ratio = 0.5", "[1, 10000]"],
+    );
+    let c = broken(false, "stall_torque = 0.25", "stall_torque = 1e6");
+    refused(&c, &["motor.stall_torque = 1e6 N m", "[0.001, 10] N m"]);
+}
+
+#[test]
+fn the_shipped_description_is_within_every_bound_and_every_bound_says_why() {
+    HandArm::load_shipped().expect("shipped description");
+    for b in crate::bounds::ROBOT_BOUNDS {
+        assert!(b.min <= b.max && !b.why.is_empty(), "{}", b.field);
+    }
+}

@@ -2,15 +2,31 @@
 //! of the robot description (`robots/`).
 //!
 //! A scene is TOML with `deny_unknown_fields` everywhere. [`Scene::from_toml_str`] parses
-//! and then [`Scene::validate`]s, so a bad value is refused with the dotted name of its field
-//! (`object.mass`, `sim.rate_hz`, ...). Units are SI, angles in radians, frames as named in
-//! each field; "world" is the inertial frame <0> of the thesis, z up.
+//! and then [`Scene::validate`]s, so a bad value is refused with the file, the dotted name of
+//! its field (`object.mass`, `object.size[1]`, ...), the value and the allowed range. Units
+//! are SI, angles in radians, frames as named in each field; "world" is the inertial frame
+//! <0> of the thesis, z up.
+//!
+//! Modules, one concern each: this one holds the schema ([`Scene`] and its sections, with
+//! their defaults) and the loading; `bounds` the plausible range of every physical field
+//! ([`SCENE_BOUNDS`]) and the range checks of [`Scene::validate`]; `stability` the explicit
+//! spring-dampers (contacts, joint stops) against the integration step ([`MAX_OMEGA_DT`],
+//! [`MAX_DAMPING_DT`], [`Scene::validate_with_robot`]). The ranges are properties of one
+//! field each; the step checks combine several fields, the step and, with the robot, the
+//! initial posture, so each lives apart from the schema it reads.
 
 use std::path::Path;
 
 use serde::Deserialize;
 
 use crate::PlantError;
+
+mod bounds;
+mod stability;
+
+use bounds::Checker;
+pub use bounds::{Bound, SCENE_BOUNDS};
+pub use stability::{MAX_DAMPING_DT, MAX_OMEGA_DT, RobotStepLoads, StepLoad};
 
 /// One scene: world, initial robot state, object, contact and sensor parameters.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -301,45 +317,6 @@ fn default_capture() -> f64 {
     1.0e-3
 }
 
-/// Collects range checks with the field name of the first failure.
-struct Checker<'a> {
-    origin: &'a str,
-}
-
-impl Checker<'_> {
-    fn fail(&self, field: &str, value: impl std::fmt::Debug, reason: &'static str) -> PlantError {
-        PlantError::SceneValue {
-            origin: self.origin.to_owned(),
-            field: field.to_owned(),
-            value: format!("{value:?}"),
-            reason,
-        }
-    }
-    fn finite(&self, field: &str, v: &[f64]) -> Result<(), PlantError> {
-        if v.iter().all(|x| x.is_finite()) {
-            Ok(())
-        } else {
-            Err(self.fail(field, v, "must be finite (no NaN or infinity)"))
-        }
-    }
-    fn positive(&self, field: &str, v: &[f64]) -> Result<(), PlantError> {
-        self.finite(field, v)?;
-        if v.iter().all(|&x| x > 0.0) {
-            Ok(())
-        } else {
-            Err(self.fail(field, v, "must be > 0"))
-        }
-    }
-    fn non_negative(&self, field: &str, v: &[f64]) -> Result<(), PlantError> {
-        self.finite(field, v)?;
-        if v.iter().all(|&x| x >= 0.0) {
-            Ok(())
-        } else {
-            Err(self.fail(field, v, "must be >= 0"))
-        }
-    }
-}
-
 impl Scene {
     /// Parses and validates a scene; `origin` names the source in errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Scene, PlantError> {
@@ -360,95 +337,13 @@ impl Scene {
         Scene::from_toml_str(&text, &path.display().to_string())
     }
 
-    /// Range checks; the error names the first bad field.
+    /// Every field within its [`SCENE_BOUNDS`] entry, then the contacts of the object with
+    /// the table, the support and the fingertips against the step (see
+    /// [`Scene::ground_step_load`], [`Scene::fingertip_step_load`]); the error names the
+    /// first bad field, its value and the allowed range. The checks that need the robot
+    /// description are [`Scene::validate_with_robot`].
     pub fn validate(&self, origin: &str) -> Result<(), PlantError> {
-        let c = Checker { origin };
-        let s = &self.sim;
-        if s.rate_hz == 0 {
-            return Err(c.fail("sim.rate_hz", s.rate_hz, "must be > 0"));
-        }
-        if s.tick_hz == 0 {
-            return Err(c.fail("sim.tick_hz", s.tick_hz, "must be > 0"));
-        }
-        if !s.rate_hz.is_multiple_of(s.tick_hz) {
-            return Err(c.fail(
-                "sim.rate_hz",
-                s.rate_hz,
-                "must be a multiple of sim.tick_hz",
-            ));
-        }
-        c.finite("sim.gravity", &s.gravity)?;
-
-        let a = &self.arm;
-        c.finite("arm.base_position", &a.base_position)?;
-        c.finite("arm.base_rpy", &a.base_rpy)?;
-        c.finite("arm.q0", &a.q0)?;
-        c.non_negative("arm.servo.kp", &a.servo.kp)?;
-        c.non_negative("arm.servo.ki", &a.servo.ki)?;
-        c.positive("arm.servo.torque_limit", &a.servo.torque_limit)?;
-        if a.servo.rate_hz == 0 || !s.rate_hz.is_multiple_of(a.servo.rate_hz) {
-            return Err(c.fail(
-                "arm.servo.rate_hz",
-                a.servo.rate_hz,
-                "must be > 0 and divide sim.rate_hz",
-            ));
-        }
-        check_friction(&c, "arm.friction", &a.friction, 6)?;
-        check_stops(&c, "arm.stops", &a.stops)?;
-
-        let h = &self.hand;
-        for (i, q) in h.q0.iter().enumerate() {
-            c.finite(&format!("hand.q0[{i}]"), q)?;
-        }
-        check_friction(&c, "hand.friction", &h.friction, 4)?;
-        check_stops(&c, "hand.stops", &h.stops)?;
-
-        let o = &self.object;
-        c.positive("object.size", &o.size)?;
-        match (o.mass, o.density) {
-            (Some(m), None) => c.positive("object.mass", &[m])?,
-            (None, Some(d)) => c.positive("object.density", &[d])?,
-            (Some(m), Some(_)) => {
-                return Err(c.fail("object.mass", m, "give either mass or density, not both"));
-            }
-            (None, None) => {
-                return Err(c.fail("object.mass", "missing", "give either mass or density"));
-            }
-        }
-        if let Some(i) = o.inertia {
-            c.positive("object.inertia", &i)?;
-            if i[0] + i[1] < i[2] || i[1] + i[2] < i[0] || i[0] + i[2] < i[1] {
-                return Err(c.fail(
-                    "object.inertia",
-                    i,
-                    "violates the triangle inequality of a rigid body",
-                ));
-            }
-        }
-        c.non_negative("object.mu", &[o.mu])?;
-        c.finite("object.position", &o.position)?;
-        c.finite("object.rpy", &o.rpy)?;
-
-        c.finite("table.height", &[self.table.height])?;
-        let sp = &self.support;
-        c.finite("support.position", &sp.position)?;
-        c.finite("support.yaw", &[sp.yaw])?;
-        c.positive("support.size", &sp.size)?;
-
-        let k = &self.contact;
-        c.positive("contact.ground_stiffness", &[k.ground_stiffness])?;
-        c.non_negative("contact.ground_damping", &[k.ground_damping])?;
-        c.positive("contact.slip_velocity", &[k.slip_velocity])?;
-        c.positive("contact.fingertip_stiffness", &[k.fingertip_stiffness])?;
-        c.non_negative("contact.fingertip_damping", &[k.fingertip_damping])?;
-        c.non_negative("contact.capture_distance", &[k.capture_distance])?;
-
-        let n = &self.sensors;
-        c.non_negative("sensors.joint_angle_quantum", &[n.joint_angle_quantum])?;
-        c.non_negative("sensors.joint_angle_noise", &[n.joint_angle_noise])?;
-        c.non_negative("sensors.motor_angle_quantum", &[n.motor_angle_quantum])?;
-        c.non_negative("sensors.motor_velocity_noise", &[n.motor_velocity_noise])?;
-        Ok(())
+        self.validate_with(&Checker::new(origin))
     }
 
     /// Object mass, kg (from `mass` or `density` times volume).
@@ -483,31 +378,6 @@ impl Scene {
     }
 }
 
-fn check_friction(
-    c: &Checker<'_>,
-    field: &str,
-    f: &FrictionConfig,
-    n: usize,
-) -> Result<(), PlantError> {
-    for (name, v) in [("viscous", &f.viscous), ("coulomb", &f.coulomb)] {
-        if !v.is_empty() && v.len() != n {
-            return Err(c.fail(
-                &format!("{field}.{name}"),
-                v,
-                "needs one value per joint (or none)",
-            ));
-        }
-    }
-    c.non_negative(&format!("{field}.viscous"), &f.viscous)?;
-    c.non_negative(&format!("{field}.coulomb"), &f.coulomb)?;
-    c.positive(&format!("{field}.coulomb_velocity"), &[f.coulomb_velocity])
-}
-
-fn check_stops(c: &Checker<'_>, field: &str, s: &StopConfig) -> Result<(), PlantError> {
-    c.non_negative(&format!("{field}.stiffness"), &[s.stiffness])?;
-    c.non_negative(&format!("{field}.damping"), &[s.damping])
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -516,7 +386,7 @@ mod tests {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes")
     }
 
-    fn thesis_text() -> String {
+    pub(super) fn thesis_text() -> String {
         std::fs::read_to_string(scenes_dir().join("thesis.toml")).expect("scenes/thesis.toml")
     }
 
@@ -534,42 +404,13 @@ mod tests {
     }
 
     /// The `mass = <value>` of the thesis scene's object, whatever the value.
-    fn mass_line() -> String {
+    pub(super) fn mass_line() -> String {
         let text = thesis_text();
         let line = text
             .lines()
             .find(|l| l.starts_with("mass = "))
             .expect("thesis.toml has an object mass");
         line.split('#').next().unwrap().trim_end().to_owned()
-    }
-
-    fn replace_err(from: &str, to: &str) -> PlantError {
-        let text = thesis_text();
-        assert!(text.contains(from), "thesis.toml lacks `{from}`");
-        Scene::from_toml_str(&text.replacen(from, to, 1), "t").expect_err("must be refused")
-    }
-
-    fn field_of(e: &PlantError) -> &str {
-        match e {
-            PlantError::SceneValue { field, .. } => field,
-            other => panic!("expected a value error, got {other}"),
-        }
-    }
-
-    #[test]
-    fn bad_values_name_their_field() {
-        let mass = mass_line();
-        let e = replace_err(&mass, "mass = -0.3");
-        assert_eq!(field_of(&e), "object.mass");
-        let e = replace_err("size = [0.06, 0.06, 0.06]", "size = [0.06, 0.0, 0.06]");
-        assert_eq!(field_of(&e), "object.size");
-        let e = replace_err("tick_hz = 1000", "tick_hz = 3000");
-        assert_eq!(field_of(&e), "sim.rate_hz");
-        let e = replace_err("mu = 0.6", "mu = nan");
-        assert_eq!(field_of(&e), "object.mu");
-        assert!(e.to_string().contains("object.mu"), "{e}");
-        let e = replace_err(&mass, &format!("density = 1000.0\n{mass}"));
-        assert_eq!(field_of(&e), "object.mass");
     }
 
     #[test]
