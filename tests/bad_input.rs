@@ -22,7 +22,7 @@ fn a_malformed_launch_file_fails_naming_file_and_place() {
     });
     let run = s.launch(file.to_str().unwrap(), &[]);
     let err = run.stderr();
-    assert!(!run.out.status.success());
+    assert_eq!(run.out.status.code(), Some(2), "bad input exits 2: {err}");
     assert!(
         err.contains("launch.toml") && err.contains("rate_hz"),
         "{err}"
@@ -41,7 +41,7 @@ fn a_missing_binary_fails_naming_it() {
         &["--bin-dir", empty.to_str().unwrap()],
     );
     let err = run.stderr();
-    assert!(!run.out.status.success());
+    assert_eq!(run.out.status.code(), Some(2), "bad input exits 2: {err}");
     assert!(
         err.contains("\"plant-sim\"") && err.contains("not found"),
         "{err}"
@@ -63,7 +63,8 @@ fn a_task_file_with_an_unknown_phase_fails_naming_it() {
         t.replace(&shipped, &bad_path)
     });
     let run = s.launch(file.to_str().unwrap(), &[]);
-    assert!(!run.out.status.success());
+    // mlc-master rejects the task file in the preflight (`--check`), before anything starts
+    assert_eq!(run.out.status.code(), Some(2), "{}", run.stderr());
     let all = run.stderr() + &run.stdout();
     assert!(
         all.contains("levitate"),

@@ -35,9 +35,10 @@ fn killing_an_llc_finger_makes_its_vllc_safe_and_the_launcher_name_it() {
         matches!(why, SafeReason::StaleInput | SafeReason::Estop),
         "vllc-finger-1 SAFE for {why:?}"
     );
-    assert!(
-        !out.status.success(),
-        "the launcher must fail when a child dies"
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "a child's death ends the run with exit code 3"
     );
     assert!(
         err.contains("\"llc-finger-1\" died") && err.contains("SIGKILL"),

@@ -134,11 +134,24 @@ fn a_dead_servo_latches_safe_and_the_launcher_names_vllc_finger_1() {
         "SAFE {after:?} after the servo died (bound {DEAD_LATCH_WITHIN:?})"
     );
     assert_eq!((why, input), (SafeReason::Internal, HARDWARE_INPUT));
-    assert!(!out.status.success(), "the launcher must fail");
-    assert!(
-        err.contains("\"vllc-finger-1\" died"),
-        "launcher stderr must name vllc-finger-1:\n{err}"
-    );
+    // Two outcomes race, both naming vllc-finger-1: it exits on its fault (the launcher
+    // names it, exit 3), or mlc-master sees it SAFE first and fails the task (exit 1, the
+    // task's failure names it).
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(s.run_dir().join("summary.json")).unwrap())
+            .unwrap();
+    match out.status.code() {
+        Some(3) => assert!(
+            err.contains("\"vllc-finger-1\" died"),
+            "launcher stderr must name vllc-finger-1:\n{err}"
+        ),
+        Some(1) => {
+            assert_eq!(summary["ended"], "task_failed");
+            let detail = summary["task"]["failure"]["detail"].as_str().unwrap_or("");
+            assert!(detail.contains("vllc-finger-1"), "{:#}", summary["task"]);
+        }
+        other => panic!("the launcher must fail with 1 or 3, not {other:?}:\n{err}"),
+    }
     let log = std::fs::read_to_string(s.run_dir().join("vllc-finger-1.log")).unwrap();
     assert!(
         log.contains("servo ID 13 (motor 3)") && log.contains("failed exchanges in a row"),

@@ -91,15 +91,21 @@ impl Scratch {
         assert!(left.is_empty(), "left behind: {left:?}");
     }
 
-    /// The launcher's command for `launch_file` (relative to the workspace root).
+    /// The launcher's command for `launch_file` (relative to the workspace root). With
+    /// `HANDARM_TEST_BIN_DIR` set, the launcher starts the processes from that folder
+    /// (`--bin-dir`, e.g. wrappers around the real binaries) instead of its own.
     pub fn command(&self, launch_file: &str, extra: &[&str]) -> Command {
         let mut c = Command::new(bin_dir().join("handarm-launch"));
         c.arg(root().join(launch_file))
             .args(["--domain", &self.domain])
             .arg("--run-dir")
-            .arg(self.run_dir())
-            .args(extra)
-            .stdin(Stdio::null());
+            .arg(self.run_dir());
+        if let Some(d) = std::env::var_os("HANDARM_TEST_BIN_DIR")
+            && !extra.contains(&"--bin-dir")
+        {
+            c.arg("--bin-dir").arg(d);
+        }
+        c.args(extra).stdin(Stdio::null());
         c
     }
 
@@ -218,7 +224,7 @@ impl Observer {
     /// Joins `s`'s domain as `node`, watching `status/<process>`.
     pub fn new(s: &Scratch, node: &str, process: &str) -> Self {
         use handarm_runtime::InputKind;
-        let rt = handarm_runtime::Runtime::new(&s.domain, node).expect("test node");
+        let rt = handarm_runtime::Runtime::guest(&s.domain, node).expect("test node");
         let names = rt.names().clone();
         let task = rt
             .subscriber(&names.task_state(), InputKind::Sensor)

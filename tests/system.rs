@@ -7,4 +7,6 @@ mod faults;
 mod hw_finger;
 mod layout;
 mod recording;
+mod robustness;
 mod thesis_task;
+mod truth;

@@ -3,6 +3,21 @@
 //! A launch file is TOML (`deny_unknown_fields` everywhere, so a typo is an error, not a
 //! silently ignored key). Paths inside it are relative to the launch file's own folder.
 //!
+//! Every duration and rate has a finite range, checked at load (the error names the file,
+//! the field, the value and the range):
+//!
+//! | field | range | why |
+//! |---|---|---|
+//! | `run.timeout_s` | [`TIMEOUT_S`] = 1 s to 1 day | a run that cannot end is not a run |
+//! | `run.stop_grace_s` | [`STOP_GRACE_S`] = 1 s to 60 s | the recorder needs time to finish `run.mcap` and the last process to clean the domain after SIGTERM; SIGKILL earlier loses them |
+//! | `rate_hz` | [`RATE_HZ`] = 1 Hz to 100 kHz | |
+//! | lockstep tick rate (plant-sim's `--tick-rate`, default 10 kHz) | [`RATE_HZ`] | |
+//!
+//! In lockstep, every process that takes the common arguments must be given the clock
+//! master's tick rate (`--tick-rate`, or none when the master has none), and its `rate_hz`
+//! must divide that tick rate (a whole number of ticks per period); `--domain`, `--clock`
+//! and `--rate` come from the launcher and must not be in such a process's `args`.
+//!
 //! ```toml
 //! [run]
 //! clock = "lockstep"              # or "realtime"
@@ -22,6 +37,43 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::LaunchError;
+
+/// Allowed range of `run.timeout_s`, s.
+pub const TIMEOUT_S: (f64, f64) = (1.0, 86_400.0);
+/// Allowed range of `run.stop_grace_s`, s.
+pub const STOP_GRACE_S: (f64, f64) = (1.0, 60.0);
+/// Allowed range of a process's `rate_hz` and of the lockstep tick rate, Hz.
+pub const RATE_HZ: (f64, f64) = (1.0, 100_000.0);
+/// The lockstep tick rate when the master is given none (the runtime's `--tick-rate`
+/// default), Hz.
+pub const DEFAULT_TICK_RATE: f64 = 10_000.0;
+/// The arguments the launcher itself gives a process with `common_args`.
+const COMMON_FLAGS: [&str; 3] = ["--domain", "--clock", "--rate"];
+
+/// Whether `v` is a finite number in `[lo, hi]`.
+fn in_range(v: f64, (lo, hi): (f64, f64)) -> bool {
+    v.is_finite() && v >= lo && v <= hi
+}
+
+/// The value of `--flag V` or `--flag=V` in `args`, with the index of the value (or of the
+/// `--flag=V` argument).
+pub fn flag_value<'a>(args: &'a [String], flag: &str) -> Option<(usize, &'a str)> {
+    let eq = format!("{flag}=");
+    args.iter().enumerate().find_map(|(i, a)| {
+        if a == flag {
+            args.get(i + 1).map(|v| (i + 1, v.as_str()))
+        } else {
+            a.strip_prefix(&eq).map(|v| (i, v))
+        }
+    })
+}
+
+/// Whether `p` is the lockstep clock master (its binary is `plant-sim`).
+pub fn is_master(p: &ProcessSpec) -> bool {
+    Path::new(&p.bin)
+        .file_name()
+        .is_some_and(|n| n == "plant-sim")
+}
 
 /// Clock mode of a whole run (docs/DESIGN.md "Two clock modes").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -149,23 +201,19 @@ impl LaunchFile {
         if self.processes.is_empty() {
             return Err(bad("no [[process]] entries".into()));
         }
-        if !(self.run.timeout_s.is_finite() && self.run.timeout_s > 0.0) {
-            return Err(bad(format!(
-                "run.timeout_s = {} must be a positive number",
-                self.run.timeout_s
-            )));
+        for (field, v, range) in [
+            ("run.timeout_s", self.run.timeout_s, TIMEOUT_S),
+            ("run.stop_grace_s", self.run.stop_grace_s, STOP_GRACE_S),
+        ] {
+            if !in_range(v, range) {
+                return Err(bad(format!(
+                    "{field} = {v} is outside the allowed range [{}, {}] s",
+                    range.0, range.1
+                )));
+            }
         }
-        if !(self.run.stop_grace_s.is_finite() && self.run.stop_grace_s >= 0.0) {
-            return Err(bad(format!(
-                "run.stop_grace_s = {} must be >= 0",
-                self.run.stop_grace_s
-            )));
-        }
-        if self.run.domain.is_empty() || !self.run.domain.chars().all(valid_domain_char) {
-            return Err(bad(format!(
-                "run.domain {:?} must be non-empty ASCII letters, digits, '-' or '_'",
-                self.run.domain
-            )));
+        if let Err(e) = check_domain(&self.run.domain) {
+            return Err(bad(format!("run.domain: {e}")));
         }
         for (name, p) in &self.run.files {
             if !p.exists() {
@@ -186,12 +234,7 @@ impl LaunchFile {
             if !names.insert(p.name.as_str()) {
                 return Err(bad(format!("{at}: duplicate process name")));
             }
-            if !(p.rate_hz.is_finite() && p.rate_hz > 0.0) {
-                return Err(bad(format!(
-                    "{at}: rate_hz = {} must be a positive number",
-                    p.rate_hz
-                )));
-            }
+
             for a in p.args.iter().chain(&p.ready_file) {
                 for key in placeholders(a) {
                     if !matches!(key, "domain" | "run_dir") && !self.run.files.contains_key(key) {
@@ -206,6 +249,88 @@ impl LaunchFile {
             return Err(bad(
                 "no process has ends_run = true: nothing would end the run".into(),
             ));
+        }
+        self.check_rates(path)
+    }
+
+    /// The rates of every process against the allowed range and, in lockstep, against the
+    /// clock master's tick rate (see the module docs). Run again after the launcher edited
+    /// the processes (`--arg`, the recorder).
+    pub fn check_rates(&self, path: &Path) -> Result<(), LaunchError> {
+        let bad = |what: String| LaunchError::Invalid {
+            path: path.to_owned(),
+            what,
+        };
+        let tick = |p: &ProcessSpec| -> Result<Option<f64>, LaunchError> {
+            let given = p
+                .args
+                .iter()
+                .filter(|a| *a == "--tick-rate" || a.starts_with("--tick-rate="))
+                .count();
+            if given > 1 {
+                return Err(bad(format!(
+                    "process {:?}: --tick-rate is given {given} times",
+                    p.name
+                )));
+            }
+            match flag_value(&p.args, "--tick-rate") {
+                None => Ok(None),
+                Some((_, v)) => v.parse::<f64>().map(Some).map_err(|_| {
+                    bad(format!(
+                        "process {:?}: --tick-rate {v:?} is not a number",
+                        p.name
+                    ))
+                }),
+            }
+        };
+        let master = self.processes.iter().find(|p| is_master(p));
+        let master_tick = match master {
+            Some(m) => tick(m)?,
+            None => None,
+        };
+        let tick_rate = master_tick.unwrap_or(DEFAULT_TICK_RATE);
+        for (i, p) in self.processes.iter().enumerate() {
+            let at = format!("process[{i}] ({:?})", p.name);
+            if !in_range(p.rate_hz, RATE_HZ) {
+                return Err(bad(format!(
+                    "{at}: rate_hz = {} is outside the allowed range [{}, {}] Hz",
+                    p.rate_hz, RATE_HZ.0, RATE_HZ.1
+                )));
+            }
+            if !p.common_args {
+                continue;
+            }
+            for flag in COMMON_FLAGS {
+                if flag_value(&p.args, flag).is_some() || p.args.iter().any(|a| a == flag) {
+                    return Err(bad(format!(
+                        "{at}: args give {flag}, which the launcher sets (from run.domain, run.clock and rate_hz)"
+                    )));
+                }
+            }
+            if self.run.clock != ClockMode::Lockstep {
+                continue;
+            }
+            let own = tick(p)?;
+            if master.is_some_and(|m| m.name == p.name) {
+                if !in_range(tick_rate, RATE_HZ) {
+                    return Err(bad(format!(
+                        "{at}: --tick-rate {tick_rate} is outside the allowed range [{}, {}] Hz",
+                        RATE_HZ.0, RATE_HZ.1
+                    )));
+                }
+            } else if own.unwrap_or(DEFAULT_TICK_RATE) != tick_rate {
+                return Err(bad(format!(
+                    "{at}: --tick-rate {} Hz differs from the clock master's tick rate {tick_rate} Hz",
+                    own.unwrap_or(DEFAULT_TICK_RATE)
+                )));
+            }
+            let ratio = tick_rate / p.rate_hz;
+            if (ratio - ratio.round()).abs() > 1e-9 * ratio || ratio.round() < 1.0 {
+                return Err(bad(format!(
+                    "{at}: rate_hz = {} does not divide the lockstep tick rate {tick_rate} Hz (a period must be a whole number of ticks)",
+                    p.rate_hz
+                )));
+            }
         }
         Ok(())
     }
@@ -234,6 +359,15 @@ impl LaunchFile {
         }
         out
     }
+}
+
+/// Checks a domain as every process will: 1 to
+/// [`ServiceNames::MAX_DOMAIN_LEN`](handarm_msgs::ServiceNames::MAX_DOMAIN_LEN) ASCII letters,
+/// digits, '-' or '_'. The message says the limit and the value.
+pub fn check_domain(domain: &str) -> Result<(), String> {
+    handarm_msgs::ServiceNames::new(domain)
+        .map(|_| ())
+        .map_err(|e| format!("{e} (it has {})", domain.chars().count()))
 }
 
 /// ASCII letters, digits, '-' and '_': safe in service names, file names and log prefixes.
@@ -296,7 +430,10 @@ ends_run = true
         let cases: [(&str, String); 6] = [
             ("unknown field", GOOD.replace("rate_hz", "rate_hzz")),
             ("does not exist", GOOD.replace("scene.toml", "nope.toml")),
-            ("rate_hz = -1", GOOD.replace("100.0", "-1.0")),
+            (
+                "rate_hz = -1 is outside the allowed range [1, 100000] Hz",
+                GOOD.replace("100.0", "-1.0"),
+            ),
             ("not in [run.files]", GOOD.replace("{scene}", "{robot}")),
             ("ends_run", GOOD.replace("ends_run = true", "")),
             ("expected", GOOD.replace("[run]", "[run")),
@@ -308,5 +445,126 @@ ends_run = true
             assert!(msg.contains("l.toml"), "{msg:?} should name the file");
         }
         std::fs::remove_dir_all(d).unwrap();
+    }
+
+    #[test]
+    fn durations_outside_their_range_are_refused_at_load() {
+        let d = tmp("bounds");
+        write(&d, "scene.toml", "");
+        let with_run = |extra: &str| GOOD.replace("[run]\n", &format!("[run]\n{extra}\n"));
+        let cases = [
+            (
+                "timeout_s = 1.8e19",
+                "run.timeout_s = 18000000000000000000 is outside the allowed range [1, 86400] s",
+            ),
+            ("timeout_s = 0.5", "run.timeout_s = 0.5 is outside"),
+            ("timeout_s = nan", "run.timeout_s = NaN is outside"),
+            (
+                "stop_grace_s = 1.8e19",
+                "run.stop_grace_s = 18000000000000000000 is outside the allowed range [1, 60] s",
+            ),
+            (
+                "stop_grace_s = 0",
+                "run.stop_grace_s = 0 is outside the allowed range [1, 60] s",
+            ),
+            ("stop_grace_s = inf", "run.stop_grace_s = inf is outside"),
+        ];
+        for (line, want) in cases {
+            let err = LaunchFile::load(&write(&d, "l.toml", &with_run(line))).unwrap_err();
+            let msg = err.to_string();
+            assert!(
+                msg.contains(want) && msg.contains("l.toml"),
+                "{line}: {msg}"
+            );
+        }
+        let ok = LaunchFile::load(&write(
+            &d,
+            "l.toml",
+            &with_run("stop_grace_s = 1\ntimeout_s = 86400"),
+        ))
+        .unwrap();
+        assert_eq!(ok.run.stop_grace_s, 1.0);
+        std::fs::remove_dir_all(d).unwrap();
+    }
+
+    const LOCKSTEP: &str = r#"
+[run]
+clock = "lockstep"
+
+[[process]]
+name = "plant-sim"
+bin = "plant-sim"
+rate_hz = 1000.0
+args = ["--tick-rate", "1000"]
+
+[[process]]
+name = "mlc-master"
+bin = "mlc-master"
+rate_hz = 100.0
+args = ["--tick-rate", "1000"]
+ends_run = true
+"#;
+
+    #[test]
+    fn lockstep_rates_must_fit_the_masters_tick_rate() {
+        let d = tmp("ticks");
+        LaunchFile::load(&write(&d, "l.toml", LOCKSTEP)).unwrap();
+        let master_tick = |t: &str| {
+            let (a, b) = LOCKSTEP.split_once("\"1000\"").unwrap();
+            format!("{a}\"{t}\"{b}")
+        };
+        let cases = [
+            (
+                LOCKSTEP.replacen("\"1000\"]\nends_run", "\"2000\"]\nends_run", 1),
+                "process[1] (\"mlc-master\"): --tick-rate 2000 Hz differs from the clock master's tick rate 1000 Hz",
+            ),
+            (
+                LOCKSTEP.replace("rate_hz = 100.0", "rate_hz = 300.0"),
+                "rate_hz = 300 does not divide the lockstep tick rate 1000 Hz",
+            ),
+            (
+                LOCKSTEP
+                    .replace(", \"--tick-rate\", \"1000\"]\nends_run", "]\nends_run")
+                    .replace(
+                        "args = [\"--tick-rate\", \"1000\"]\nends_run",
+                        "args = []\nends_run",
+                    ),
+                "--tick-rate 10000 Hz differs from the clock master's tick rate 1000 Hz",
+            ),
+            (
+                master_tick("1e9"),
+                "--tick-rate 1000000000 is outside the allowed range",
+            ),
+            (
+                LOCKSTEP.replacen(
+                    "args = [\"--tick-rate\", \"1000\"]\nends_run",
+                    "args = [\"--tick-rate\", \"1000\", \"--rate\", \"50\"]\nends_run",
+                    1,
+                ),
+                "args give --rate, which the launcher sets",
+            ),
+        ];
+        for (text, want) in cases {
+            let err = LaunchFile::load(&write(&d, "l.toml", &text)).unwrap_err();
+            let msg = err.to_string();
+            assert!(
+                msg.contains(want) && msg.contains("l.toml"),
+                "{msg:?} should say {want:?}"
+            );
+        }
+        std::fs::remove_dir_all(d).unwrap();
+    }
+
+    #[test]
+    fn a_domain_too_long_names_the_limit_and_the_value() {
+        let long = "d".repeat(handarm_msgs::ServiceNames::MAX_DOMAIN_LEN + 1);
+        let msg = check_domain(&long).unwrap_err();
+        assert!(
+            msg.contains(&long)
+                && msg.contains(&handarm_msgs::ServiceNames::MAX_DOMAIN_LEN.to_string())
+                && msg.contains(&format!("it has {}", long.len())),
+            "{msg}"
+        );
+        check_domain(&"d".repeat(handarm_msgs::ServiceNames::MAX_DOMAIN_LEN)).unwrap();
     }
 }

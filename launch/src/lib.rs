@@ -10,7 +10,17 @@
 //! - [`recording`]: every run is recorded into `<run_dir>/run.mcap` by a `recorder` process
 //!   the launcher adds (off with `--no-record` or `[run] record = false`), then
 //!   `handarm-report` makes the plots when it is installed.
-//! - [`summary`]: merges the processes' end-of-run files into `summary.json`, prints it.
+//! - [`summary`]: merges the processes' end-of-run files into `summary.json` with how the
+//!   run ended and the verdict (task and truth), prints it.
+//! - [`preflight`]: every child's command line with `--check`, before anything starts.
+//!
+//! Exit codes ([`exit`]): 0 ok; 1 the task or the truth verdict failed; 2 bad input (launch
+//! file, command line, preflight, a domain already run by another launcher); 3 a process
+//! died or the run timed out; 130 stopped by a signal.
+//!
+//! The launcher never panics on a closed stdout or stderr (`handarm-launch ... | head`):
+//! every line it prints is written with the error ignored, and the run and its report step
+//! go on.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -18,8 +28,22 @@ use std::sync::atomic::AtomicBool;
 
 use clap::Parser;
 
+/// Prints a line `handarm-launch: ...` on stderr, ignoring a closed stderr.
+#[macro_export]
+macro_rules! say {
+    ($($t:tt)*) => {
+        $crate::__say(format_args!($($t)*))
+    };
+}
+
+#[doc(hidden)]
+pub fn __say(args: std::fmt::Arguments<'_>) {
+    handarm_runtime::eprint_quiet(format_args!("handarm-launch: {args}\n"));
+}
+
 pub mod config;
 pub mod monitor;
+pub mod preflight;
 pub mod recording;
 pub mod summary;
 pub mod supervisor;
@@ -106,6 +130,18 @@ pub enum LaunchError {
         /// what is wrong
         what: String,
     },
+    /// The domain is run by another launcher (or the launcher lock cannot be taken).
+    #[error("{what}")]
+    DomainInUse {
+        /// the runtime's error, in words (naming the running launcher's pid)
+        what: String,
+    },
+    /// Children rejected their inputs under `--check`, or do not support it.
+    #[error("preflight (every process with --check) failed:{}", failures.iter().map(|f| format!("\n- process {:?}: {}", f.process, f.what)).collect::<String>())]
+    Preflight {
+        /// each failed check
+        failures: Vec<preflight::Failure>,
+    },
     /// The run did not end within the launch file's timeout.
     #[error("run timed out after {seconds} s")]
     Timeout {
@@ -154,9 +190,139 @@ pub struct Cli {
     pub no_record: bool,
 }
 
+/// The launcher's exit codes.
+pub mod exit {
+    /// the run completed and the task and truth verdicts are ok
+    pub const OK: u8 = 0;
+    /// the task or the truth verdict says failed
+    pub const TASK_FAILED: u8 = 1;
+    /// bad input: launch file, command line, preflight, a domain in use
+    pub const BAD_INPUT: u8 = 2;
+    /// a process died or the run timed out
+    pub const PROCESS_DIED: u8 = 3;
+    /// stopped by SIGINT/SIGTERM
+    pub const SIGNAL: u8 = 130;
+}
+
+impl LaunchError {
+    /// The exit code of a launch that ended with this error.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            LaunchError::Read { .. }
+            | LaunchError::Parse { .. }
+            | LaunchError::Invalid { .. }
+            | LaunchError::MissingBinary { .. }
+            | LaunchError::DomainInUse { .. }
+            | LaunchError::Preflight { .. } => exit::BAD_INPUT,
+            // without a summary to say otherwise, the ending process's failure is the task's
+            LaunchError::EndedWithFailure { .. } => exit::TASK_FAILED,
+            LaunchError::Spawn { .. }
+            | LaunchError::ChildDied { .. }
+            | LaunchError::Bus { .. }
+            | LaunchError::Summary { .. }
+            | LaunchError::Timeout { .. }
+            | LaunchError::Io { .. } => exit::PROCESS_DIED,
+        }
+    }
+}
+
+/// How a run ended: `summary.json`'s `ended`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ended {
+    /// the ending process exited 0
+    Completed,
+    /// the ending process failed and its summary says the task failed
+    TaskFailed,
+    /// a process died (or the ending one failed without a task verdict)
+    ProcessDied,
+    /// the launch file's timeout passed
+    TimedOut,
+    /// SIGINT/SIGTERM
+    StoppedBySignal,
+}
+
+impl Ended {
+    /// The word in `summary.json`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Ended::Completed => "completed",
+            Ended::TaskFailed => "task_failed",
+            Ended::ProcessDied => "process_died",
+            Ended::TimedOut => "timed_out",
+            Ended::StoppedBySignal => "stopped_by_signal",
+        }
+    }
+}
+
+/// What a launch that got as far as starting processes (or its preflight) came to.
+#[derive(Debug)]
+pub struct Report {
+    /// how the run ended
+    pub ended: Ended,
+    /// the verdict: task result ok and truth result ok
+    pub ok: bool,
+    /// the supervisor's error, if the run ended with one
+    pub error: Option<LaunchError>,
+}
+
+impl Report {
+    /// The exit code ([`exit`]).
+    pub fn exit_code(&self) -> u8 {
+        match self.ended {
+            Ended::Completed if self.ok => exit::OK,
+            Ended::Completed | Ended::TaskFailed => exit::TASK_FAILED,
+            Ended::ProcessDied | Ended::TimedOut => exit::PROCESS_DIED,
+            Ended::StoppedBySignal => exit::SIGNAL,
+        }
+    }
+}
+
+/// The files a run leaves in its folder, removed before a reused folder's first child
+/// starts: a process that dies early must not leave the previous run's results looking
+/// like this run's (the logs are rewritten by each child anyway).
+pub const RESULT_FILES: [&str; 7] = [
+    "mlc-master.json",
+    "plant-sim.json",
+    "summary.json",
+    "loops.json",
+    "pids",
+    recording::RECORDING_FILE,
+    "report",
+];
+
+fn clear_results(run_dir: &std::path::Path) -> Result<(), LaunchError> {
+    for name in RESULT_FILES {
+        let p = run_dir.join(name);
+        let r = if p.is_dir() {
+            std::fs::remove_dir_all(&p)
+        } else {
+            std::fs::remove_file(&p)
+        };
+        match r {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(LaunchError::Io {
+                    what: format!("removing the previous run's {}", p.display()),
+                    source: e,
+                });
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
 /// Runs the launcher with its command line; the binary's `main` only maps the result to
-/// an exit code.
-pub fn lib_main(cli: Cli) -> Result<RunOutcome, LaunchError> {
+/// an exit code. `Err`: nothing ran (bad input before any process started, a domain in use).
+pub fn lib_main(cli: Cli) -> Result<Report, LaunchError> {
+    // First of all: a Ctrl-C from now on is a flag the launcher acts on in order (the
+    // preflight and the supervisor look at it), never an exit that leaves its lock behind.
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone()).map_err(|source| LaunchError::Io {
+            what: "installing the SIGINT/SIGTERM handler".into(),
+            source,
+        })?;
+    }
     let mut launch = LaunchFile::load(&cli.launch_file)?;
     let recorded = match recording::why_not(&launch, cli.no_record) {
         None => {
@@ -164,15 +330,15 @@ pub fn lib_main(cli: Cli) -> Result<RunOutcome, LaunchError> {
             true
         }
         Some(why) => {
-            eprintln!("handarm-launch: not recording: {why}");
+            say!("not recording: {why}");
             false
         }
     };
+    let bad = |what: String| LaunchError::Invalid {
+        path: cli.launch_file.clone(),
+        what,
+    };
     for extra in &cli.extra_args {
-        let bad = |what: String| LaunchError::Invalid {
-            path: cli.launch_file.clone(),
-            what,
-        };
         let (name, arg) = extra
             .split_once('=')
             .ok_or_else(|| bad(format!("--arg {extra:?} is not PROCESS=ARG")))?;
@@ -183,13 +349,10 @@ pub fn lib_main(cli: Cli) -> Result<RunOutcome, LaunchError> {
             .ok_or_else(|| bad(format!("--arg {extra:?}: no process named {name:?}")))?;
         p.args.push(arg.to_owned());
     }
+    // the edited process set obeys the launch file's rules too
+    launch.check_rates(&cli.launch_file)?;
     let domain = cli.domain.unwrap_or_else(|| launch.run.domain.clone());
-    if domain.is_empty() || !domain.chars().all(config::valid_domain_char) {
-        return Err(LaunchError::Invalid {
-            path: cli.launch_file.clone(),
-            what: format!("--domain {domain:?} must be ASCII letters, digits, '-' or '_'"),
-        });
-    }
+    config::check_domain(&domain).map_err(|e| bad(format!("--domain: {e}")))?;
     let bin_dir = match cli.bin_dir {
         Some(d) => d,
         None => std::env::current_exe()
@@ -197,6 +360,12 @@ pub fn lib_main(cli: Cli) -> Result<RunOutcome, LaunchError> {
             .and_then(|p| p.parent().map(|d| d.to_owned()))
             .unwrap_or_else(|| PathBuf::from(".")),
     };
+    let bins = supervisor::binaries(&launch, &bin_dir)?;
+    // The domain guard, before anything of the run exists: one launcher per domain.
+    let _guard =
+        handarm_runtime::LauncherLock::acquire(&domain).map_err(|e| LaunchError::DomainInUse {
+            what: e.to_string(),
+        })?;
     let run_dir = cli.run_dir.unwrap_or_else(|| {
         let stem = cli
             .launch_file
@@ -218,12 +387,20 @@ pub fn lib_main(cli: Cli) -> Result<RunOutcome, LaunchError> {
         what: format!("resolving the run folder {}", run_dir.display()),
         source,
     })?;
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, stop.clone()).map_err(|source| LaunchError::Io {
-            what: "installing the SIGINT/SIGTERM handler".into(),
-            source,
-        })?;
+    clear_results(&run_dir)?;
+    if !preflight::run(&launch, &bins, &run_dir, &stop)? {
+        say!("interrupted during the preflight; no process was started");
+        return Ok(Report {
+            ended: Ended::StoppedBySignal,
+            ok: false,
+            error: None,
+        });
+    }
+    // a check that ignored --check may have written into the run folder before it was killed
+    clear_results(&run_dir)?;
+    // whatever a crashed earlier run left in the domain (this launcher holds it now)
+    if let Err(e) = handarm_runtime::clean_domain(&domain) {
+        say!("cleaning domain {domain}: {e}");
     }
     let opts = RunOptions {
         domain,
@@ -233,46 +410,73 @@ pub fn lib_main(cli: Cli) -> Result<RunOutcome, LaunchError> {
     };
     let names: Vec<String> = launch.processes.iter().map(|p| p.name.clone()).collect();
     let mut monitor = Monitor::new(&opts.domain, &names, opts.echo)?;
-    let mut sup = Supervisor::start(&launch, &opts)?;
-    eprintln!(
-        "handarm-launch: started {} processes ({} clock, domain {}), logs in {}",
-        sup.pids().len(),
-        launch.run.clock.as_arg(),
-        opts.domain,
-        run_dir.display()
-    );
-    let pids: String = sup
-        .pids()
-        .iter()
-        .map(|(n, p)| format!("{n} {p}\n"))
-        .collect();
-    std::fs::write(run_dir.join("pids"), pids).map_err(|source| LaunchError::Io {
-        what: "writing the pid list".into(),
-        source,
-    })?;
-    let result = sup.run(&stop, &mut monitor);
-    drop(sup);
-    monitor.update();
-    let outcome = match &result {
-        Ok(RunOutcome::Completed) => "completed".to_owned(),
-        Ok(RunOutcome::Interrupted) => "interrupted".to_owned(),
-        Err(e) => format!("failed: {e}"),
+    let result = match Supervisor::start(&launch, &opts) {
+        Ok(mut sup) => {
+            say!(
+                "started {} processes ({} clock, domain {}), logs in {}",
+                sup.pids().len(),
+                launch.run.clock.as_arg(),
+                opts.domain,
+                run_dir.display()
+            );
+            let pids: String = sup
+                .pids()
+                .iter()
+                .map(|(n, p)| format!("{n} {p}\n"))
+                .collect();
+            match std::fs::write(run_dir.join("pids"), pids) {
+                Ok(()) => sup.run(&stop, &mut monitor),
+                Err(source) => Err(LaunchError::Io {
+                    what: "writing the pid list".into(),
+                    source,
+                }),
+            }
+        }
+        Err(e) => Err(e),
     };
-    let doc = summary::collect(&run_dir, launch.run.clock.as_arg(), &outcome)?;
+    monitor.update();
+    let wall_s = monitor.wall_s();
     let loops = monitor.loop_stats();
-    summary::write(&run_dir, &doc, &loops)?;
-    print!("{}", summary::render(&doc, &loops, monitor.wall_s()));
-    for (name, reason) in monitor.safe_processes() {
-        eprintln!("handarm-launch: {name} ended in SAFE ({reason})");
+    let safe = monitor.safe_processes();
+    // the launcher leaves the domain before its clean-up and report
+    drop(monitor);
+    if let Err(e) = handarm_runtime::clean_domain(&opts.domain) {
+        say!("cleaning domain {}: {e}", opts.domain);
     }
-    eprintln!(
-        "handarm-launch: summary in {}",
-        run_dir.join("summary.json").display()
+    let (ended, outcome, error) = match result {
+        Ok(RunOutcome::Completed) => (Ended::Completed, "completed".to_owned(), None),
+        Ok(RunOutcome::Interrupted) => (Ended::StoppedBySignal, "interrupted".to_owned(), None),
+        Err(e) => {
+            let ended = match &e {
+                LaunchError::Timeout { .. } => Ended::TimedOut,
+                LaunchError::EndedWithFailure { .. } if summary::task_says_failed(&run_dir) => {
+                    Ended::TaskFailed
+                }
+                _ => Ended::ProcessDied,
+            };
+            (ended, format!("failed: {e}"), Some(e))
+        }
+    };
+    let doc = summary::collect(
+        &run_dir,
+        launch.run.clock.as_arg(),
+        &outcome,
+        ended.as_str(),
     );
+    summary::write(&run_dir, &doc, &loops)?;
+    handarm_runtime::print_quiet(format_args!("{}", summary::render(&doc, &loops, wall_s)));
+    for (name, reason) in safe {
+        say!("{name} ended in SAFE ({reason})");
+    }
+    say!("summary in {}", run_dir.join("summary.json").display());
     if recorded {
         for line in recording::after_run(&run_dir, &opts.bin_dir) {
-            eprintln!("handarm-launch: {line}");
+            say!("{line}");
         }
     }
-    result
+    Ok(Report {
+        ended,
+        ok: summary::verdict(&doc).0,
+        error,
+    })
 }

@@ -210,9 +210,11 @@ impl Monitor {
             .map(|(i, n)| format!("phase {} {n}", i + 1))
             .unwrap_or_else(|| "waiting for mlc-master".into());
         let rtf = if wall > 0.0 { p.sim_time_s / wall } else { 0.0 };
-        eprintln!(
-            "handarm-launch: {phase}, t_sim {:.2} s, wall {:.1} s, real-time factor {:.2}x",
-            p.sim_time_s, wall, rtf
+        crate::say!(
+            "{phase}, t_sim {:.2} s, wall {:.1} s, real-time factor {:.2}x",
+            p.sim_time_s,
+            wall,
+            rtf
         );
     }
 
@@ -232,14 +234,14 @@ impl RunHooks for Monitor {
     }
 
     fn raise_estop(&mut self, reason: &str) {
-        eprintln!("handarm-launch: raising estop: {reason}");
+        crate::say!("raising estop: {reason}");
         let e = EStop {
             source: FixedName::new("launcher"),
             cause: EstopCause::ProcessDied.code(),
             ..Default::default()
         };
         if let Err(err) = self.estop.publish(monotonic_ns(), e) {
-            eprintln!("handarm-launch: could not publish estop: {err}");
+            crate::say!("could not publish estop: {err}");
         }
         // Give the survivors time to see it, go SAFE and report it (status is published at
         // 10 Hz) before they are stopped.

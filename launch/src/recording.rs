@@ -22,7 +22,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use crate::config::{ClockMode, LaunchFile, ProcessSpec};
+use crate::config::{ClockMode, DEFAULT_TICK_RATE, LaunchFile, ProcessSpec, flag_value, is_master};
 
 /// Name (and binary) of the recorder process.
 pub const RECORDER: &str = "recorder";
@@ -36,9 +36,6 @@ pub const READY_FILE: &str = "recorder.ready";
 pub const REALTIME_HZ: f64 = 200.0;
 /// The recorder's period in lockstep, ticks.
 pub const DRAIN_TICKS: f64 = 20.0;
-/// The lockstep tick rate when the master is given none (the runtime's `--tick-rate`
-/// default), Hz.
-pub const DEFAULT_TICK_RATE: f64 = 10_000.0;
 
 /// Why a run is not recorded, or None when it is.
 pub fn why_not(launch: &LaunchFile, no_record: bool) -> Option<String> {
@@ -64,24 +61,6 @@ pub fn why_not(launch: &LaunchFile, no_record: bool) -> Option<String> {
         ));
     }
     None
-}
-
-fn is_master(p: &ProcessSpec) -> bool {
-    Path::new(&p.bin)
-        .file_name()
-        .is_some_and(|n| n == "plant-sim")
-}
-
-/// The value of `--flag V` or `--flag=V` in `args`.
-fn flag_value<'a>(args: &'a [String], flag: &str) -> Option<(usize, &'a str)> {
-    let eq = format!("{flag}=");
-    args.iter().enumerate().find_map(|(i, a)| {
-        if a == flag {
-            args.get(i + 1).map(|v| (i + 1, v.as_str()))
-        } else {
-            a.strip_prefix(&eq).map(|v| (i, v))
-        }
-    })
 }
 
 /// Adds the recorder as the first process (see the module docs); `launch_path` is the launch

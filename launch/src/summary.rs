@@ -18,24 +18,65 @@ use crate::monitor::LoopStats;
 /// Files of the run folder merged into the summary, by key.
 pub const PARTS: [(&str, &str); 2] = [("task", "mlc-master.json"), ("plant", "plant-sim.json")];
 
-/// Reads the per-process summary files of `run_dir` (missing ones are reported as such)
-/// and builds the summary document.
-pub fn collect(run_dir: &Path, clock: &str, outcome: &str) -> Result<Value, LaunchError> {
+/// Reads the per-process summary files of `run_dir` and builds the summary document: `clock`,
+/// `outcome` (the supervisor's words), `ended` (how the run ended: "completed",
+/// "task_failed", "process_died", "timed_out", "stopped_by_signal"), `result` (the
+/// [`verdict`]) and one section per part. A part always has its section: a missing or
+/// unreadable file becomes `{"missing": file, "why": ...}`.
+pub fn collect(run_dir: &Path, clock: &str, outcome: &str, ended: &str) -> Value {
     let mut doc = Map::new();
     doc.insert("clock".into(), json!(clock));
     doc.insert("outcome".into(), json!(outcome));
+    doc.insert("ended".into(), json!(ended));
     for (key, file) in PARTS {
         let path = run_dir.join(file);
         let v = match std::fs::read_to_string(&path) {
-            Ok(text) => serde_json::from_str(&text).map_err(|e| LaunchError::Summary {
-                path: path.clone(),
-                what: e.to_string(),
-            })?,
-            Err(_) => json!({ "missing": file }),
+            Ok(text) => match serde_json::from_str::<Value>(&text) {
+                Ok(v) if v.is_object() => v,
+                Ok(_) => json!({ "missing": file, "why": "not a JSON object" }),
+                Err(e) => json!({ "missing": file, "why": format!("not valid JSON: {e}") }),
+            },
+            Err(_) => json!({
+                "missing": file,
+                "why": format!(
+                    "{} wrote no summary (it writes one at an orderly exit; the run ended: {ended})",
+                    file.trim_end_matches(".json")
+                )
+            }),
         };
         doc.insert(key.into(), v);
     }
-    Ok(Value::Object(doc))
+    let (ok, _) = verdict(&Value::Object(doc.clone()));
+    doc.insert("result".into(), json!(if ok { "ok" } else { "failed" }));
+    Value::Object(doc)
+}
+
+/// Whether `run_dir`'s task summary says the task failed (an ending process that exited
+/// non-zero after writing it failed its task; without it, it died).
+pub fn task_says_failed(run_dir: &Path) -> bool {
+    std::fs::read_to_string(run_dir.join(PARTS[0].1))
+        .ok()
+        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+        .is_some_and(|v| v["result"] == "failed")
+}
+
+/// The run's verdict: ok only if the task says ok (`task.result`) and the plant's truth
+/// checks say ok (`plant.truth.result`; a missing truth section is not ok). Returns it
+/// with the reasons when not ok.
+pub fn verdict(summary: &Value) -> (bool, Vec<String>) {
+    let mut why = Vec::new();
+    match summary["task"]["result"].as_str() {
+        Some("ok") => {}
+        Some(r) => why.push(format!("task: {r}")),
+        None => why.push("task: no result (mlc-master wrote no summary)".to_owned()),
+    }
+    let truth = &summary["plant"]["truth"];
+    match truth["result"].as_str() {
+        Some("ok") => {}
+        Some(r) => why.push(format!("truth: {r}")),
+        None => why.push("truth: no verdict (plant-sim wrote no truth section)".to_owned()),
+    }
+    (why.is_empty(), why)
 }
 
 /// Writes `summary.json` and `loops.json` into `run_dir`.
@@ -73,6 +114,22 @@ pub fn render(summary: &Value, loops: &BTreeMap<String, LoopStats>, wall_s: f64)
     let mut out = String::new();
     let clock = summary["clock"].as_str().unwrap_or("?");
     let _ = writeln!(out, "== handarm run summary ({clock}) ==");
+    let (ok, why) = verdict(summary);
+    let _ = writeln!(
+        out,
+        "result: {} (ended: {})",
+        if ok {
+            "ok".to_owned()
+        } else {
+            format!("FAILED ({})", why.join("; "))
+        },
+        summary["ended"].as_str().unwrap_or("?")
+    );
+    if let Some(failed) = summary["plant"]["truth"]["failed"].as_array() {
+        for f in failed {
+            let _ = writeln!(out, "  truth check failed: {}", f.as_str().unwrap_or("?"));
+        }
+    }
     let task = &summary["task"];
     let _ = writeln!(
         out,
@@ -188,16 +245,82 @@ mod tests {
         let d = std::env::temp_dir().join(format!("handarm-summary-{}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
         std::fs::write(d.join("plant-sim.json"), r#"{"final_pos_err_m": 0.001}"#).unwrap();
-        let s = collect(&d, "lockstep", "completed").unwrap();
+        let s = collect(&d, "lockstep", "failed: x", "process_died");
         assert_eq!(s["task"]["missing"], "mlc-master.json");
+        assert!(
+            s["task"]["why"].as_str().unwrap().contains("process_died"),
+            "{s:#}"
+        );
+        assert_eq!(s["ended"], "process_died");
+        assert_eq!(s["result"], "failed");
         assert_eq!(s["plant"]["final_pos_err_m"], 0.001);
         let table = render(&s, &BTreeMap::new(), 1.0);
         assert!(table.contains("position error 1.00 mm"), "{table}");
         std::fs::write(d.join("mlc-master.json"), "{not json").unwrap();
-        let err = collect(&d, "lockstep", "completed")
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains("mlc-master.json"), "{err}");
+        let s = collect(&d, "lockstep", "completed", "completed");
+        assert_eq!(s["task"]["missing"], "mlc-master.json");
+        assert!(
+            s["task"]["why"]
+                .as_str()
+                .unwrap()
+                .contains("not valid JSON"),
+            "{s:#}"
+        );
         std::fs::remove_dir_all(d).unwrap();
+    }
+
+    fn with_parts(task: Value, plant: Value) -> Value {
+        let d = std::env::temp_dir().join(format!(
+            "handarm-verdict-{}-{}",
+            std::process::id(),
+            std::thread::current()
+                .name()
+                .unwrap_or("t")
+                .replace("::", "-")
+        ));
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(d.join("mlc-master.json"), task.to_string()).unwrap();
+        std::fs::write(d.join("plant-sim.json"), plant.to_string()).unwrap();
+        let s = collect(&d, "lockstep", "completed", "completed");
+        std::fs::remove_dir_all(d).unwrap();
+        s
+    }
+
+    fn truth(result: &str, failed: &[&str]) -> Value {
+        json!({
+            "truth": {
+                "result": result,
+                "failed": failed,
+                "checks": [
+                    {"name": "object_on_support", "ok": failed.is_empty(), "value": 0.004, "bound": 0.002, "unit": "m"}
+                ]
+            }
+        })
+    }
+
+    #[test]
+    fn the_result_is_ok_only_when_task_and_truth_both_say_ok() {
+        let ok = with_parts(json!({"result": "ok"}), truth("ok", &[]));
+        assert_eq!(ok["result"], "ok");
+        assert!(verdict(&ok).0);
+        assert!(render(&ok, &BTreeMap::new(), 1.0).contains("result: ok (ended: completed)"));
+
+        let sentence = "object_on_support: the object ended 4.0 mm from its place (bound 2.0 mm)";
+        let bad_truth = with_parts(json!({"result": "ok"}), truth("failed", &[sentence]));
+        assert_eq!(bad_truth["result"], "failed");
+        let table = render(&bad_truth, &BTreeMap::new(), 1.0);
+        assert!(table.contains("result: FAILED (truth: failed)"), "{table}");
+        assert!(
+            table.contains(&format!("truth check failed: {sentence}")),
+            "{table}"
+        );
+
+        let no_truth = with_parts(json!({"result": "ok"}), json!({"final_pos_err_m": 0.001}));
+        assert_eq!(no_truth["result"], "failed");
+        assert!(verdict(&no_truth).1[0].contains("no truth section"));
+
+        let bad_task = with_parts(json!({"result": "failed"}), truth("ok", &[]));
+        assert_eq!(bad_task["result"], "failed");
+        assert_eq!(verdict(&bad_task).1, ["task: failed"]);
     }
 }

@@ -116,7 +116,8 @@ fn is_executable(p: &Path) -> bool {
         .unwrap_or(false)
 }
 
-/// Copies a child's output line by line into its log file and, prefixed, to stdout.
+/// Copies a child's output line by line into its log file and, prefixed, to stdout (a
+/// closed stdout drops the echo, never the log file or the run).
 fn pump(
     name: String,
     src: impl Read + Send + 'static,
@@ -148,58 +149,88 @@ fn pump(
     })
 }
 
+/// The executable of every process, in launch-file order; fails naming the first missing
+/// one (the launch file's own processes before the recorder the launcher added, so a
+/// missing binary is named as the user wrote it). Checked before anything starts: a typo
+/// must not leave half a robot running.
+pub fn binaries(launch: &LaunchFile, bin_dir: &Path) -> Result<Vec<PathBuf>, LaunchError> {
+    let bins: Vec<PathBuf> = launch
+        .processes
+        .iter()
+        .map(|p| resolve_bin(&p.bin, bin_dir))
+        .collect();
+    let mut order: Vec<(&crate::config::ProcessSpec, &PathBuf)> =
+        launch.processes.iter().zip(&bins).collect();
+    order.sort_by_key(|(p, _)| p.name == crate::recording::RECORDER);
+    for (p, b) in order {
+        if !is_executable(b) {
+            return Err(LaunchError::MissingBinary {
+                process: p.name.clone(),
+                path: b.clone(),
+            });
+        }
+    }
+    Ok(bins)
+}
+
+/// The command line of process `spec` in `domain`: the common arguments (when it takes
+/// them), its own with the placeholders replaced, no stdin, the launcher's pid in
+/// [`handarm_runtime::LAUNCHER_PID_ENV`] (the domain guard lets it join the domain this
+/// launcher holds), its own process group, and SIGTERM when the launcher dies.
+pub fn command(
+    launch: &LaunchFile,
+    spec: &crate::config::ProcessSpec,
+    bin: &Path,
+    domain: &str,
+    run_dir: &Path,
+) -> Command {
+    let mut cmd = Command::new(bin);
+    if spec.common_args {
+        cmd.args(["--domain", domain])
+            .args(["--clock", launch.run.clock.as_arg()])
+            .args(["--rate", &spec.rate_hz.to_string()]);
+    }
+    let launcher = std::process::id();
+    cmd.args(launch.expand_args(spec, domain, run_dir))
+        .env(handarm_runtime::LAUNCHER_PID_ENV, launcher.to_string())
+        .stdin(Stdio::null());
+    // SAFETY: setpgid, prctl and getppid are async-signal-safe and touch only the child.
+    unsafe {
+        cmd.pre_exec(move || {
+            libc::setpgid(0, 0);
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            // the launcher died between the fork and the prctl: nobody would signal us
+            if libc::getppid() as u32 != launcher {
+                return Err(std::io::Error::other("the launcher is gone"));
+            }
+            Ok(())
+        });
+    }
+    cmd
+}
+
+/// A duration of a launch file (checked finite and bounded at load) as a [`Duration`].
+fn secs(s: f64) -> Duration {
+    Duration::try_from_secs_f64(s).unwrap_or(Duration::MAX)
+}
+
 impl Supervisor {
     /// Checks every executable, then starts the children in launch-file order. If any
     /// child fails to start, the ones already started are stopped again.
     pub fn start(launch: &LaunchFile, opts: &RunOptions) -> Result<Supervisor, LaunchError> {
-        // Every binary is checked before anything starts: a typo must not leave half a
-        // robot running.
-        let bins: Vec<PathBuf> = launch
-            .processes
-            .iter()
-            .map(|p| resolve_bin(&p.bin, &opts.bin_dir))
-            .collect();
-        // The launch file's own processes first, the recorder the launcher added last: a
-        // missing binary is named as the user wrote it.
-        let mut order: Vec<(&crate::config::ProcessSpec, &PathBuf)> =
-            launch.processes.iter().zip(&bins).collect();
-        order.sort_by_key(|(p, _)| p.name == crate::recording::RECORDER);
-        for (p, b) in order {
-            if !is_executable(b) {
-                return Err(LaunchError::MissingBinary {
-                    process: p.name.clone(),
-                    path: b.clone(),
-                });
-            }
-        }
+        let bins = binaries(launch, &opts.bin_dir)?;
         std::fs::create_dir_all(&opts.run_dir).map_err(|source| LaunchError::Io {
             what: format!("creating the run folder {}", opts.run_dir.display()),
             source,
         })?;
         let mut sup = Supervisor {
             children: Vec::new(),
-            grace: Duration::from_secs_f64(launch.run.stop_grace_s),
-            timeout: Duration::from_secs_f64(launch.run.timeout_s),
+            grace: secs(launch.run.stop_grace_s),
+            timeout: secs(launch.run.timeout_s),
         };
         for (spec, bin) in launch.processes.iter().zip(bins) {
-            let mut cmd = Command::new(&bin);
-            if spec.common_args {
-                cmd.args(["--domain", &opts.domain])
-                    .args(["--clock", launch.run.clock.as_arg()])
-                    .args(["--rate", &spec.rate_hz.to_string()]);
-            }
-            cmd.args(launch.expand_args(spec, &opts.domain, &opts.run_dir))
-                .stdin(Stdio::null())
-                .stdout(Stdio::piped())
-                .stderr(Stdio::piped());
-            // SAFETY: setpgid and prctl are async-signal-safe and touch only the child.
-            unsafe {
-                cmd.pre_exec(|| {
-                    libc::setpgid(0, 0);
-                    libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
-                    Ok(())
-                });
-            }
+            let mut cmd = command(launch, spec, &bin, &opts.domain, &opts.run_dir);
+            cmd.stdout(Stdio::piped()).stderr(Stdio::piped());
             let ready = spec
                 .ready_file
                 .as_ref()
@@ -386,7 +417,7 @@ impl Drop for Supervisor {
 
 /// Signals the child's whole process group (it is its leader, see `pre_exec`), so that
 /// anything it started goes too and no grandchild keeps its log pipe open.
-fn signal_group(child: &Child, sig: libc::c_int) {
+pub(crate) fn signal_group(child: &Child, sig: libc::c_int) {
     // SAFETY: plain kill(2) on the process group of our own child.
     unsafe {
         libc::kill(-(child.id() as libc::pid_t), sig);

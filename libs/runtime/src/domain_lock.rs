@@ -118,6 +118,144 @@ impl DomainLock {
     }
 }
 
+/// The environment variable in which `handarm-launch` passes its pid to its children: a
+/// process whose domain is held by a launcher joins it only if that launcher is its own.
+pub const LAUNCHER_PID_ENV: &str = "HANDARM_LAUNCHER_PID";
+
+/// The launcher lock file of `domain`.
+pub(crate) fn launcher_lock_path(domain: &str) -> PathBuf {
+    PathBuf::from("/dev/shm").join(format!("{}launcher-lock", crate::shm_prefix(domain)))
+}
+
+/// The pid written in a launcher lock file (waits briefly while a new holder writes it).
+fn read_pid(file: &File) -> u32 {
+    use std::io::{Read, Seek};
+    for _ in 0..20 {
+        let mut text = String::new();
+        let mut f = file;
+        if f.rewind().is_ok()
+            && f.read_to_string(&mut text).is_ok()
+            && let Ok(pid) = text.trim().parse::<u32>()
+        {
+            return pid;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    0
+}
+
+/// The domain guard: one launcher per domain. `handarm-launch` holds an exclusive `flock`
+/// on `/dev/shm/hdm.<domain>.launcher-lock`, with its pid written in it, for its whole
+/// life; a second launcher cannot take it and is refused naming the first one's pid, and
+/// every [`Runtime`](crate::Runtime) refuses a domain whose launcher lock is held by a
+/// launcher other than the one in its [`LAUNCHER_PID_ENV`] (see [`check_launcher`]).
+/// The file goes when the launcher drops the lock; a killed launcher's file is removed by
+/// the domain's last process, or taken over by the next launcher.
+#[derive(Debug)]
+pub struct LauncherLock {
+    file: File,
+    path: PathBuf,
+}
+
+impl LauncherLock {
+    /// Takes the launcher lock of `domain` without waiting: fails with
+    /// [`RuntimeError::DomainInUse`] naming the running launcher's pid if another holds it.
+    pub fn acquire(domain: &str) -> Result<LauncherLock, RuntimeError> {
+        handarm_msgs::ServiceNames::new(domain)?;
+        let path = launcher_lock_path(domain);
+        let err = |what: String| RuntimeError::DomainLock {
+            path: path.display().to_string(),
+            what,
+        };
+        loop {
+            let file = OpenOptions::new()
+                .read(true)
+                .write(true)
+                .create(true)
+                .truncate(false)
+                .open(&path)
+                .map_err(|e| err(format!("open: {e}")))?;
+            match flock(&file, libc::LOCK_EX | libc::LOCK_NB) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    return Err(RuntimeError::DomainInUse {
+                        domain: domain.to_owned(),
+                        launcher_pid: read_pid(&file),
+                        path: path.display().to_string(),
+                    });
+                }
+                Err(e) => return Err(err(format!("flock: {e}"))),
+            }
+            if !same_file(&file, &path) {
+                continue; // unlinked by its last holder between our open and our lock
+            }
+            use std::io::Write;
+            let mut f = &file;
+            f.set_len(0)
+                .and_then(|()| writeln!(f, "{}", std::process::id()))
+                .map_err(|e| err(format!("write pid: {e}")))?;
+            return Ok(LauncherLock { file, path });
+        }
+    }
+}
+
+impl Drop for LauncherLock {
+    /// Removes the file while still holding the lock (a launcher that opened it meanwhile
+    /// sees, once it holds it, that the path no longer names it, and makes a new one).
+    fn drop(&mut self) {
+        if same_file(&self.file, &self.path) {
+            let _ = std::fs::remove_file(&self.path);
+        }
+    }
+}
+
+fn same_file(file: &File, path: &std::path::Path) -> bool {
+    match (file.metadata(), std::fs::metadata(path)) {
+        (Ok(a), Ok(b)) => a.ino() == b.ino() && a.dev() == b.dev(),
+        _ => false,
+    }
+}
+
+/// The domain guard's check for a process joining `domain`: refused
+/// ([`RuntimeError::DomainInUse`]) when a launcher holds the domain's launcher lock and it is
+/// neither this process nor the launcher named by [`LAUNCHER_PID_ENV`]. A domain without a
+/// live launcher is open to anyone.
+pub fn check_launcher(domain: &str) -> Result<(), RuntimeError> {
+    let path = launcher_lock_path(domain);
+    let Ok(file) = File::open(&path) else {
+        return Ok(());
+    };
+    match flock(&file, libc::LOCK_SH | libc::LOCK_NB) {
+        // a file left by a killed launcher: nobody holds it
+        Ok(()) => return Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {}
+        Err(_) => return Ok(()),
+    }
+    let pid = read_pid(&file);
+    let own = std::env::var(LAUNCHER_PID_ENV)
+        .ok()
+        .and_then(|v| v.trim().parse::<u32>().ok());
+    if pid == std::process::id() || (pid != 0 && own == Some(pid)) {
+        return Ok(());
+    }
+    Err(RuntimeError::DomainInUse {
+        domain: domain.to_owned(),
+        launcher_pid: pid,
+        path: path.display().to_string(),
+    })
+}
+
+/// Removes the launcher lock file of `domain` if no launcher holds it (a killed launcher's).
+pub(crate) fn remove_stale_launcher_lock(domain: &str) {
+    let path = launcher_lock_path(domain);
+    let Ok(file) = OpenOptions::new().read(true).write(true).open(&path) else {
+        return;
+    };
+    if flock(&file, libc::LOCK_EX | libc::LOCK_NB).is_ok() && same_file(&file, &path) {
+        let _ = std::fs::remove_file(&path);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -176,5 +314,36 @@ mod tests {
         );
         assert!(joined.leave(|| {}));
         assert!(!lock_path(&d).exists());
+    }
+
+    #[test]
+    fn a_second_launcher_is_refused_naming_the_first_ones_pid() {
+        let d = domain("launcher");
+        let first = LauncherLock::acquire(&d).unwrap();
+        let err = LauncherLock::acquire(&d).unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.contains(&format!("pid {}", std::process::id())) && msg.contains(&d),
+            "{msg}"
+        );
+        // the launcher itself may join its domain
+        check_launcher(&d).unwrap();
+        drop(first);
+        assert!(
+            !launcher_lock_path(&d).exists(),
+            "the lock file goes with its lock"
+        );
+        check_launcher(&d).unwrap();
+        let again = LauncherLock::acquire(&d).expect("free once the first one left");
+        drop(again);
+    }
+
+    #[test]
+    fn a_launcher_lock_left_by_a_dead_launcher_is_free_and_removable() {
+        let d = domain("stale");
+        std::fs::write(launcher_lock_path(&d), "4194303\n").unwrap();
+        check_launcher(&d).expect("nobody holds the file");
+        remove_stale_launcher_lock(&d);
+        assert!(!launcher_lock_path(&d).exists());
     }
 }

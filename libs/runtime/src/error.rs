@@ -7,7 +7,7 @@ use std::time::Duration;
 #[derive(Debug, thiserror::Error)]
 pub enum RuntimeError {
     /// The domain cannot name services.
-    #[error("invalid domain")]
+    #[error("invalid domain: {0}")]
     Domain(#[from] handarm_msgs::DomainError),
     /// A name is not a valid iceoryx2 service, node or file name.
     #[error("invalid name {name:?}: {what}")]
@@ -124,6 +124,32 @@ pub enum RuntimeError {
         /// The wall-clock timeout.
         timeout: Duration,
     },
+    /// A lockstep participant's `--tick-rate` is not the master's (its period in ticks would
+    /// give another rate than the one asked for): refused before it serves any tick.
+    #[error(
+        "lockstep participant {name:?}: --tick-rate {tick_rate_hz} Hz, but the clock master ticks at {master_tick_rate_hz} Hz"
+    )]
+    TickRateMismatch {
+        /// The participant.
+        name: String,
+        /// Its `--tick-rate`, Hz.
+        tick_rate_hz: f64,
+        /// The master's tick rate (from its tick length on the doorbell board), Hz.
+        master_tick_rate_hz: f64,
+    },
+    /// The domain is run by a launcher that did not start this process (a second launcher,
+    /// or a stray process on a live domain): refused before any port is opened.
+    #[error(
+        "domain {domain:?} is in use by handarm-launch pid {launcher_pid} (lock {path}); use another --domain or stop that run first"
+    )]
+    DomainInUse {
+        /// The domain.
+        domain: String,
+        /// The running launcher's pid (0 if its lock file names none yet).
+        launcher_pid: u32,
+        /// The launcher lock file.
+        path: String,
+    },
     /// A second participant registered under a name already in use.
     #[error("lockstep: participant name {name:?} registered twice (ids {first} and {second})")]
     DuplicateParticipant {
@@ -141,6 +167,36 @@ pub enum RuntimeError {
         cycle: u64,
         /// The failure.
         what: String,
+    },
+    /// A config file (an LLC's `--config`) cannot be read.
+    #[error("cannot read config file {file}")]
+    ConfigRead {
+        /// The file.
+        file: std::path::PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A config text is not valid or does not match its schema (unknown field, wrong type).
+    #[error("config {origin}: invalid")]
+    ConfigParse {
+        /// File name, or `<string>`.
+        origin: String,
+        /// The decoder's error (names the line and the field).
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// A config value is out of range.
+    #[error("config {origin}: field `{field}` = {value}: {reason}")]
+    ConfigValue {
+        /// File name, or `<string>`.
+        origin: String,
+        /// Dotted path of the field, e.g. `safety.joint_state_max_age_ms`.
+        field: &'static str,
+        /// The value as read.
+        value: String,
+        /// What is wrong with it (the allowed range).
+        reason: &'static str,
     },
 }
 

@@ -51,9 +51,10 @@ pub use args::{Args, LogFormat};
 pub use clock::{
     Clock, ClockMode, ManualClock, MonotonicClock, Tick, monotonic_ns, sleep_until_ns,
 };
+pub use domain_lock::{LAUNCHER_PID_ENV, LauncherLock, check_launcher};
 pub use error::RuntimeError;
 pub use lockstep::{LockstepMaster, LockstepParticipant};
-pub use logging::init_tracing;
+pub use logging::{QuietStderr, eprint_quiet, init_tracing, print_quiet};
 pub use node::{
     Cleanup, HISTORY, MAX_NODES, MAX_PUBLISHERS, MAX_SUBSCRIBERS, Runtime, SUBSCRIBER_BUFFER,
     clean_domain, domain_config, domain_files, remove_dead_nodes, shm_prefix,

@@ -361,6 +361,8 @@ pub struct LockstepParticipant {
     last_register: Option<Instant>,
     /// how long [`Self::next_tick`] spins for the ring before it sleeps
     spin: Duration,
+    /// the tick length this participant's period was computed for (`--tick-rate`), if known
+    expect_dt_ns: Option<u64>,
 }
 
 impl std::fmt::Debug for LockstepParticipant {
@@ -397,6 +399,7 @@ impl LockstepParticipant {
             last_tick: None,
             last_register: None,
             spin: Duration::ZERO,
+            expect_dt_ns: None,
         };
         p.send(AckKind::Register, 0, 0)?;
         Ok(p)
@@ -408,6 +411,14 @@ impl LockstepParticipant {
     /// with more participants than CPUs a spinning one takes the time the others need.
     pub fn set_spin(&mut self, spin: Duration) {
         self.spin = spin;
+    }
+
+    /// Checks the master's tick length against `dt_ns` (the participant's `--tick-rate`) when
+    /// the master gives this participant its slot, before any tick: a participant whose
+    /// period in ticks was computed for another tick rate would run at another rate than
+    /// asked, so [`Self::next_tick`] fails with [`RuntimeError::TickRateMismatch`] instead.
+    pub fn expect_tick_ns(&mut self, dt_ns: u64) {
+        self.expect_dt_ns = Some(dt_ns);
     }
 
     /// The period in ticks.
@@ -474,6 +485,17 @@ impl LockstepParticipant {
         if let Some(board) = Board::open(&self.domain)?
             && let Some(slot) = board.find(self.id)
         {
+            // the slot is this run's master's answer to our registration: its board is current
+            let master_dt = board.dt_ns();
+            if let Some(want) = self.expect_dt_ns
+                && want != master_dt
+            {
+                return Err(RuntimeError::TickRateMismatch {
+                    name: self.name.clone(),
+                    tick_rate_hz: 1e9 / want as f64,
+                    master_tick_rate_hz: 1e9 / master_dt.max(1) as f64,
+                });
+            }
             self.board = Some((board, slot));
         }
         Ok(())
@@ -518,5 +540,40 @@ impl LockstepParticipant {
         };
         self.ack.publish(stamp_ns, ack)?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_participant_with_another_tick_rate_is_refused_before_its_first_tick() {
+        let domain = format!("lsrate-{}", std::process::id());
+        let rt = Runtime::new(&domain, "plant-sim").unwrap();
+        let timeout = Duration::from_secs(2);
+        // the master ticks at 1000 Hz
+        let mut master = LockstepMaster::new(&rt, 1_000_000, timeout).unwrap();
+        let prt = Runtime::new(&domain, "mlc-master").unwrap();
+        let mut part = LockstepParticipant::new(&prt, 20, timeout).unwrap();
+        // the participant was told --tick-rate 2000
+        part.expect_tick_ns(500_000);
+        let stop = StopFlag::new();
+        let t0 = Instant::now();
+        // the master takes in the registration and gives the slot; the participant, finding
+        // it, compares the tick lengths before it serves any tick
+        master.poll().unwrap();
+        let err = match part.next_tick(&stop) {
+            Err(e) => e,
+            Ok(tick) => panic!("a tick was served: {tick:?}"),
+        };
+        assert!(t0.elapsed() < timeout);
+        let msg = err.to_string();
+        assert!(
+            matches!(err, RuntimeError::TickRateMismatch { .. })
+                && msg.contains("2000 Hz")
+                && msg.contains("1000 Hz"),
+            "{msg}"
+        );
     }
 }

@@ -104,8 +104,10 @@ impl Drop for Inner {
         unsafe { std::mem::ManuallyDrop::drop(&mut self.node) };
         if let Some(lock) = self.lock.take() {
             let config = &self.config;
+            let domain = self.names.domain();
             lock.leave(|| {
                 remove_counter_when_alone(config);
+                wipe_when_alone(domain);
             });
         }
     }
@@ -132,6 +134,34 @@ fn remove_counter_when_alone(config: &Config) -> bool {
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Ipc>(config) }.unwrap_or(false)
 }
 
+/// Removes every file of `domain` that is still there (what a process killed while creating
+/// its node leaves: a node record iceoryx2 lists as neither alive nor dead, so its dead-node
+/// cleanup passes it by) and a killed launcher's lock file. Call only while holding the
+/// domain lock exclusively: no process of this crate is in the domain then, so no file of it
+/// is in use (the domain lock file itself goes after, in `clean_and_remove`).
+fn wipe_when_alone(domain: &str) {
+    crate::domain_lock::remove_stale_launcher_lock(domain);
+    let keep = [
+        crate::domain_lock::lock_path(domain),
+        crate::domain_lock::launcher_lock_path(domain),
+    ];
+    for f in domain_files(domain) {
+        let path = PathBuf::from(&f);
+        if keep.contains(&path) {
+            continue;
+        }
+        if std::fs::remove_file(&path).is_ok() {
+            tracing::debug!(file = %f, "removed a file left in the domain");
+            // the per-node folder under iceoryx2's node folder, once empty
+            if let Some(dir) = path.parent()
+                && dir.parent().is_some_and(|d| d.ends_with("nodes"))
+            {
+                let _ = std::fs::remove_dir(dir);
+            }
+        }
+    }
+}
+
 /// Cleans a domain from outside (the launcher after a run, test harnesses): removes the
 /// resources of its dead nodes and, if no process is left in the domain (the domain lock
 /// taken exclusively), its node counter and lock file, so that nothing of the domain stays
@@ -142,6 +172,7 @@ pub fn clean_domain(domain: &str) -> Result<Cleanup, RuntimeError> {
     if let Some(lock) = DomainLock::alone(domain)? {
         lock.clean_and_remove(|| {
             remove_counter_when_alone(&config);
+            wipe_when_alone(domain);
         });
     }
     // the lockstep doorbell board of a killed plant-sim (not an iceoryx2 resource)
@@ -162,7 +193,20 @@ impl Debug for Runtime {
 impl Runtime {
     /// Joins `domain` as `process`: removes what dead nodes of the domain left behind, then
     /// creates this process's node. Signals are left to [`StopFlag`](crate::StopFlag).
+    ///
+    /// The domain guard comes first: a domain run by a launcher that did not start this
+    /// process is refused with [`RuntimeError::DomainInUse`] before anything is created
+    /// ([`LauncherLock`](crate::LauncherLock)).
     pub fn new(domain: &str, process: &str) -> Result<Self, RuntimeError> {
+        ServiceNames::new(domain)?;
+        crate::domain_lock::check_launcher(domain)?;
+        Self::guest(domain, process)
+    }
+
+    /// Joins `domain` as `process` without the domain guard: for an observer that joins a
+    /// running system on purpose (a test's watcher or fault injector, a tool), never for a
+    /// controller.
+    pub fn guest(domain: &str, process: &str) -> Result<Self, RuntimeError> {
         let names = ServiceNames::new(domain)?;
         let config = domain_config(domain)?;
         let node_name = NodeName::new(process).map_err(|e| RuntimeError::Name {
@@ -377,4 +421,28 @@ pub fn remove_dead_nodes(config: &Config) -> Cleanup {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_last_process_out_removes_what_a_process_killed_in_node_creation_left() {
+        let domain = format!("wipe-{}", std::process::id());
+        // a node record without a live or dead node behind it, as a process killed while
+        // creating its node leaves it, and a killed launcher's lock file
+        let dir =
+            PathBuf::from("/tmp/iceoryx2/nodes").join(format!("0000wipe{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let record = dir.join(format!("{}node.details", shm_prefix(&domain)));
+        std::fs::write(&record, "half a record").unwrap();
+        let launcher = crate::domain_lock::launcher_lock_path(&domain);
+        std::fs::write(&launcher, "4194303\n").unwrap();
+        let rt = Runtime::new(&domain, "later-run").unwrap();
+        drop(rt);
+        let left = domain_files(&domain);
+        assert!(left.is_empty(), "left behind: {left:?}");
+        assert!(!dir.exists(), "the empty node folder goes too");
+    }
 }

@@ -78,8 +78,10 @@ impl Process {
     /// Joins `args.domain` as `name` (cleaning up dead nodes first), installs SIGINT/SIGTERM
     /// handlers, opens `status/<name>` and `system/estop`.
     pub fn new(name: &str, args: &Args) -> Result<Self, RuntimeError> {
-        let rt = Runtime::new(&args.domain, name)?;
+        // The handlers first: a SIGTERM while the node is being created (a Ctrl-C at start-up)
+        // must only set the flag, never end the process with half a node record on disk.
         let stop = StopFlag::from_signals()?;
+        let rt = Runtime::new(&args.domain, name)?;
         let names = rt.names().clone();
         let status = rt.publisher::<ProcessStatus>(&names.status(name))?;
         let estop = rt.subscriber::<EStop>(&names.system_estop(), InputKind::Sensor)?;
@@ -173,6 +175,7 @@ impl Process {
                 let period_ticks = self.args.period_ticks(rate_hz)?;
                 let mut part =
                     LockstepParticipant::new(&self.rt, period_ticks, self.args.lockstep_timeout())?;
+                part.expect_tick_ns(self.args.tick_ns());
                 let mut stats = CycleStats::new(STATS_WINDOW);
                 let stop = self.stop.clone();
                 let result = (|| {
