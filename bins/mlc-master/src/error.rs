@@ -53,6 +53,16 @@ pub enum MlcMasterError {
         /// what is wrong
         reason: String,
     },
+    /// A command-line flag out of its range.
+    #[error("{flag} = {value}: must be within {range}")]
+    Flag {
+        /// the flag
+        flag: &'static str,
+        /// the value given
+        value: String,
+        /// the allowed range, with its unit
+        range: &'static str,
+    },
     /// The control law refused its configuration.
     #[error("MLC law")]
     Control(#[from] handarm_control::ControlError),

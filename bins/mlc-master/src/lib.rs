@@ -11,8 +11,9 @@
 //! - Until every input has arrived it publishes only `task/state` (hand open); the inputs
 //!   trip SAFE if still missing after the start-up grace.
 //! - SAFE (stale/NaN/out-of-range input, estop) is latched: the last palm goal and
-//!   fingertip refs are republished with zero velocity and the task does not advance; the
-//!   phase timeout still runs, so the run ends (exit 3) instead of hanging.
+//!   fingertip refs are republished with zero velocity and the task fails at once, naming
+//!   the input; a SAFE latch reported on `status/<process>` by a controller below
+//!   ([`watched_processes`]) fails it too, naming the process and why (exit 3).
 //! - On Done it publishes `task/state` Done, writes `<run-dir>/mlc-master.json` and exits 0;
 //!   a failed phase writes the summary with the failure and exits 3.
 //!
@@ -20,6 +21,7 @@
 //! phase logic, unit-tested in a kinematic loop), [`summary`] (the JSON).
 
 mod error;
+pub mod grasp_watch;
 pub mod sequencer;
 pub mod summary;
 pub mod task;
@@ -27,11 +29,14 @@ pub mod traj;
 
 use std::path::PathBuf;
 
+use handarm_msgs::codes::{ProcessState, SafeReason};
 use handarm_msgs::{
-    FINGERS, FingertipRef, FingertipState, Header, PalmGoal, PalmState, Pose, TaskState, Twist,
+    FINGERS, FingertipRef, FingertipState, Header, PalmGoal, PalmState, Pose, ProcessStatus,
+    TaskState, Twist,
 };
 use handarm_runtime::{
-    Args, Flow, Health, Input, InputKind, Process, Publisher, Runtime, RuntimeError, Tick,
+    Args, Flow, Health, Input, InputKind, Process, Publisher, Runtime, RuntimeError, Subscriber,
+    Tick,
 };
 use nalgebra::{Isometry3, Vector3};
 
@@ -96,6 +101,44 @@ pub enum Outcome {
     Failed(Summary),
     /// stopped by a signal (or the lockstep master) before the end; no summary
     Stopped,
+    /// `--check`: the task file and the flags are valid; nothing was run
+    Checked,
+}
+
+/// The controllers below the MLC whose `status/<process>` it watches: a SAFE latch in any of
+/// them ends the task at once (the arm and finger LLCs, the finger VLLCs).
+pub fn watched_processes() -> Vec<String> {
+    let mut names = vec!["llc-arm".to_owned()];
+    names.extend((0..FINGERS).map(|i| format!("llc-finger-{i}")));
+    names.extend((0..FINGERS).map(|i| format!("vllc-finger-{i}")));
+    names
+}
+
+/// The topic and the process behind mlc-master's input `index` (`safe_input`).
+pub fn input_name(index: u32) -> String {
+    match index {
+        PALM_STATE => "arm/palm_state (from llc-arm)".to_owned(),
+        i if (TIP_STATE..TIP_STATE + FINGERS as u32).contains(&i) => {
+            let f = i - TIP_STATE;
+            format!("finger/{f}/tip_state (from llc-finger-{f})")
+        }
+        i => format!("input {i}"),
+    }
+}
+
+/// Why a process latched SAFE, in words: the reason and the input that tripped it.
+pub fn safe_detail(process: &str, reason: u32, input: &str) -> String {
+    let reason = match SafeReason::try_from(reason) {
+        Ok(SafeReason::StaleInput) => "a stale input",
+        Ok(SafeReason::MissingInput) => "a missing input",
+        Ok(SafeReason::NonFinite) => "a NaN/Inf input",
+        Ok(SafeReason::OutOfRange) => "an out-of-range input",
+        Ok(SafeReason::Estop) => "system/estop raised",
+        Ok(SafeReason::LockstepFault) => "a lockstep fault",
+        Ok(SafeReason::Internal) => "a fault of its own law",
+        Ok(SafeReason::None) | Err(_) => "an unknown reason",
+    };
+    format!("{process} latched SAFE: {reason} ({input})")
 }
 
 /// A palm state with a usable quaternion (norm within 10 % of 1).
@@ -112,6 +155,7 @@ pub struct MlcMaster {
     palm_goal: Publisher<PalmGoal>,
     tip_ref: [Publisher<FingertipRef>; FINGERS],
     task_state: Publisher<TaskState>,
+    peers: Vec<(String, Subscriber<ProcessStatus>)>,
     first_ns: Option<u64>,
     published_goals: bool,
 }
@@ -148,8 +192,14 @@ impl MlcMaster {
         let tip_ref: [Publisher<FingertipRef>; FINGERS] = refs
             .try_into()
             .unwrap_or_else(|_| unreachable!("FINGERS publishers built"));
+        let mut peers = Vec::new();
+        for name in watched_processes() {
+            let sub = rt.subscriber::<ProcessStatus>(&n.status(&name), InputKind::Peer)?;
+            peers.push((name, sub));
+        }
         Ok(Self {
             seq,
+            peers,
             palm: Input::new(palm, PALM_STATE, max_age_ns)
                 .with_range(palm_in_range)
                 .with_startup_grace(grace_ns),
@@ -177,7 +227,25 @@ impl MlcMaster {
         for (i, g) in self.tips.iter_mut().enumerate() {
             tips[i] = g.read(tick, health)?.copied();
         }
-        let out = if health.is_safe() {
+        if let Some((reason, input)) = health.safe_reason() {
+            let detail = safe_detail(PROCESS_NAME, reason.code(), &input_name(input));
+            self.seq.abort_safe(t, detail);
+        }
+        for (name, sub) in &mut self.peers {
+            if let Some(st) = sub.read(tick)?
+                && ProcessState::try_from(st.state) == Ok(ProcessState::Safe)
+            {
+                let input = if st.safe_input == u32::MAX {
+                    "no input".to_owned()
+                } else {
+                    format!("its input {}", st.safe_input)
+                };
+                let detail = safe_detail(name, st.safe_reason, &input);
+                self.seq.abort_safe(t, detail);
+            }
+        }
+        let out = if health.is_safe() || self.seq.status() != Status::Running {
+            // before the first inputs there are no goals to hold: only the state goes out
             Some(self.seq.freeze(t)).filter(|_| self.seq.started())
         } else if let (Some(p), true) = (palm, tips.iter().all(Option::is_some)) {
             let input = SeqInput {
@@ -211,7 +279,10 @@ impl MlcMaster {
                 self.publish_state(tick, &o.state)?;
             }
             None => {
-                let w = self.seq.waiting_state();
+                let mut w = self.seq.waiting_state();
+                if self.seq.status() == Status::Failed {
+                    w.phase = handarm_msgs::codes::TaskPhase::Failed;
+                }
                 self.publish_state(tick, &w)?;
             }
         }
@@ -259,6 +330,35 @@ impl MlcMaster {
     }
 }
 
+/// The flags' own bounds: the freshness bound and the start-up grace (ms of the run's
+/// clock), and the rate.
+fn check_flags(cli: &Cli) -> Result<(), MlcMasterError> {
+    let bad = |flag: &'static str, value: String, range: &'static str| MlcMasterError::Flag {
+        flag,
+        value,
+        range,
+    };
+    if !(1..=1_000).contains(&cli.max_age_ms) {
+        return Err(bad(
+            "--max-age-ms",
+            cli.max_age_ms.to_string(),
+            "[1, 1000] ms",
+        ));
+    }
+    if !(1..=60_000).contains(&cli.startup_grace_ms) {
+        return Err(bad(
+            "--startup-grace-ms",
+            cli.startup_grace_ms.to_string(),
+            "[1, 60000] ms",
+        ));
+    }
+    let rate = cli.rt.rate_or(DEFAULT_RATE_HZ);
+    if !(1.0..=1000.0).contains(&rate) {
+        return Err(bad("--rate", rate.to_string(), "[1, 1000] Hz"));
+    }
+    Ok(())
+}
+
 /// What `main` does: load the task, join the domain, run the task to its end (or until a
 /// signal), write the summary.
 pub fn run(cli: &Cli) -> Result<Outcome, MlcMasterError> {
@@ -266,6 +366,11 @@ pub fn run(cli: &Cli) -> Result<Outcome, MlcMasterError> {
     let task = Task::load(&cli.task)?;
     let ff = cli.feed_forward.map(|f| f == OnOff::On);
     let seq = Sequencer::new(task, ff)?;
+    check_flags(cli)?;
+    if cli.rt.check {
+        handarm_runtime::eprintln_quiet!("{PROCESS_NAME}: inputs valid");
+        return Ok(Outcome::Checked);
+    }
     let mut process = Process::new(PROCESS_NAME, &cli.rt)?;
     let ms = 1_000_000;
     let mut mlc = MlcMaster::new(

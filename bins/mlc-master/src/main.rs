@@ -7,13 +7,13 @@ use std::process::ExitCode;
 fn main() -> ExitCode {
     let cli = handarm_mlc_master::Cli::parse();
     match handarm_mlc_master::run(&cli) {
-        Ok(Outcome::Done(_) | Outcome::Stopped) => ExitCode::SUCCESS,
+        Ok(Outcome::Done(_) | Outcome::Stopped | Outcome::Checked) => ExitCode::SUCCESS,
         Ok(Outcome::Failed(s)) => {
-            eprintln!("mlc-master: task failed: {:?}", s.failure);
+            handarm_runtime::eprintln_quiet!("mlc-master: task failed: {:?}", s.failure);
             ExitCode::from(EXIT_TASK_FAILED)
         }
         Err(e) => {
-            eprintln!("mlc-master: {:#}", anyhow::Error::from(e));
+            handarm_runtime::eprintln_quiet!("mlc-master: {:#}", anyhow::Error::from(e));
             ExitCode::FAILURE
         }
     }

@@ -18,9 +18,9 @@
 //! `grasp_change`, `tolerances`); this file runs the two motions.
 //!
 //! Each phase ends when its path is complete and its errors are within tolerance, or fails
-//! at its timeout with the numbers that missed. SAFE ([`Sequencer::freeze`]) republishes the
-//! last goals with zero velocity and does not advance; the timeout still runs, so a latched
-//! SAFE ends the task as a failure instead of a hang.
+//! at its timeout with the numbers that missed. A SAFE latch anywhere ends the task at once
+//! ([`Sequencer::abort_safe`], naming the process and why); [`Sequencer::freeze`] republishes
+//! the last goals with zero velocity and does not advance.
 
 use std::collections::BTreeMap;
 
@@ -30,6 +30,7 @@ use handarm_msgs::codes::TaskPhase;
 use nalgebra::{Isometry3, Point3, Vector3, Vector6};
 
 use crate::MlcMasterError;
+use crate::grasp_watch::GraspWatch;
 use crate::summary::{Failure, PhaseRecord, SegmentRecord, Summary};
 use crate::task::{GRASP_FINGERS, GraspChange, Motion, ObjectTarget, PalmTarget, Task, TipTarget};
 use crate::traj::{BlendedRamp, MinJerk, PointMove, PosePath, TimeLaw};
@@ -144,6 +145,7 @@ pub struct Sequencer {
     dist_max: f64,
     failure: Option<Failure>,
     last: Option<SeqOutput>,
+    watch: GraspWatch,
 }
 
 impl Sequencer {
@@ -156,6 +158,7 @@ impl Sequencer {
         }
         task.mlc.validate()?;
         let object = task.object_pose();
+        let watch = GraspWatch::new(task.grasp_watch);
         Ok(Self {
             feed_forward: task.mlc.feedforward.enabled,
             scheduler: GainScheduler::new(task.mlc.gains),
@@ -180,6 +183,7 @@ impl Sequencer {
             dist_max: 0.0,
             failure: None,
             last: None,
+            watch,
         })
     }
 
@@ -232,6 +236,16 @@ impl Sequencer {
             self.held_goal = input.palm;
             self.tip_ref = input.tips;
             self.enter(0, t, input);
+        }
+        let grasp_tips: [Vector3<f64>; GRASP_FINGERS] = std::array::from_fn(|i| input.tips[i]);
+        let loaded = matches!(self.plan, Some(Plan::Coordinated { .. }));
+        let closed = self.grasp_closed.iter().any(|c| *c);
+        if let Some(why) = self.watch.observe(t, &grasp_tips, closed, loaded) {
+            self.fail_with(t, "grasp_lost", Some(why), BTreeMap::new());
+            self.grasp_closed = [false; 4];
+            let out = self.freeze(t);
+            self.last = Some(out);
+            return out;
         }
         let tau = t - self.phase_t0;
         let out = match self.plan {
@@ -435,8 +449,8 @@ impl Sequencer {
         }
     }
 
-    /// SAFE (or after the end): the last goals with zero velocity; the task does not
-    /// advance, but a running phase still fails at its timeout (reason "safe").
+    /// SAFE (or after the end, or an input late this cycle): the last goals with zero
+    /// velocity; the task does not advance, and a running phase still fails at its timeout.
     pub fn freeze(&mut self, t: f64) -> SeqOutput {
         if self.status == Status::Running
             && self.initial_palm.is_some()
@@ -445,7 +459,7 @@ impl Sequencer {
             let mut n = BTreeMap::new();
             n.insert("elapsed_s", t - self.phase_t0);
             n.insert("timeout_s", self.task.phases[self.phase].timeout());
-            self.fail(t, "safe", n);
+            self.fail(t, "timeout", n);
         }
         let mut out = match self.last {
             Some(o) => o,
@@ -473,14 +487,39 @@ impl Sequencer {
         self.initial_palm.is_some()
     }
 
-    fn fail(&mut self, t: f64, reason: &str, mut numbers: BTreeMap<&'static str, f64>) {
+    /// A process latched SAFE (`detail`: which and why): the task fails at once, at `t`
+    /// (the goals stay frozen: the SAFE process holds its actuators still).
+    pub fn abort_safe(&mut self, t: f64, detail: String) {
+        if self.status != Status::Running {
+            return;
+        }
+        self.fail_with(t, "safe", Some(detail), BTreeMap::new());
+    }
+
+    fn fail(&mut self, t: f64, reason: &str, numbers: BTreeMap<&'static str, f64>) {
+        self.fail_with(t, reason, None, numbers);
+    }
+
+    fn fail_with(
+        &mut self,
+        t: f64,
+        reason: &str,
+        detail: Option<String>,
+        mut numbers: BTreeMap<&'static str, f64>,
+    ) {
         let p = &self.task.phases[self.phase];
-        numbers.insert("elapsed_s", t - self.phase_t0);
+        let elapsed = if self.initial_palm.is_some() {
+            t - self.phase_t0
+        } else {
+            0.0
+        };
+        numbers.insert("elapsed_s", elapsed);
         numbers.insert("timeout_s", p.timeout());
-        tracing::error!(phase = p.name(), reason, numbers = ?numbers, "task phase failed");
+        tracing::error!(phase = p.name(), reason, detail = detail.as_deref().unwrap_or(""), numbers = ?numbers, "task phase failed");
         self.failure = Some(Failure {
             phase: p.name().to_owned(),
             reason: reason.to_owned(),
+            detail,
             numbers,
         });
         if let Some(r) = self.records.last_mut() {

@@ -32,8 +32,11 @@ pub struct Summary {
 pub struct Failure {
     /// phase name
     pub phase: String,
-    /// "timeout", "safe" (timed out while SAFE) or "law" (the MLC refused its input)
+    /// "timeout", "safe" (a process latched SAFE: the task ends at once), "grasp_lost" (the
+    /// MLC's grasp watch saw a slip or a lost contact) or "law" (the MLC refused its input)
     pub reason: String,
+    /// in words: which process latched SAFE and why, or what the grasp watch saw
+    pub detail: Option<String>,
     /// the numbers that missed, with their tolerances
     pub numbers: BTreeMap<&'static str, f64>,
 }

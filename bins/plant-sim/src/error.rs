@@ -94,6 +94,14 @@ pub enum PlantError {
         /// how long plant-sim waited
         timeout_ms: u64,
     },
+    /// The task file's `[verdict]` bounds cannot be used.
+    #[error("task file {path}: {what}")]
+    TaskFile {
+        /// the file
+        path: PathBuf,
+        /// what is wrong (field, value, allowed range)
+        what: String,
+    },
     /// The run summary could not be written.
     #[error("cannot write the run summary {path}")]
     SummaryWrite {

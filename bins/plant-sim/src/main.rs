@@ -9,7 +9,7 @@ fn main() -> ExitCode {
     match handarm_plant::process::run(&cli) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("plant-sim: {:#}", anyhow::Error::from(e));
+            handarm_runtime::eprintln_quiet!("plant-sim: {:#}", anyhow::Error::from(e));
             ExitCode::FAILURE
         }
     }

@@ -7,4 +7,5 @@ mod common;
 mod process_cycle;
 mod reachability;
 mod sequencer_loop;
+mod task_bounds;
 mod task_file;

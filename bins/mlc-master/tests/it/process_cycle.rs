@@ -75,16 +75,28 @@ impl Rig {
         k: u64,
         t_ns: u64,
     ) -> (Option<PalmGoal>, Vec<Option<FingertipRef>>, TaskState) {
+        let (flow, out) = self.cycle_flow(k, t_ns);
+        assert_eq!(flow, Flow::Continue);
+        out
+    }
+
+    /// One cycle, whatever flow it returns.
+    #[allow(clippy::type_complexity)]
+    fn cycle_flow(
+        &mut self,
+        k: u64,
+        t_ns: u64,
+    ) -> (
+        Flow,
+        (Option<PalmGoal>, Vec<Option<FingertipRef>>, TaskState),
+    ) {
         let tick = Tick {
             k,
             t_ns,
             dt_ns: 10 * MS,
             mode: ClockMode::Realtime,
         };
-        assert_eq!(
-            self.mlc.cycle(&tick, &mut self.health).unwrap(),
-            Flow::Continue
-        );
+        let flow = self.mlc.cycle(&tick, &mut self.health).unwrap();
         let g = self
             .goal
             .latest()
@@ -107,7 +119,7 @@ impl Rig {
             .unwrap()
             .expect("task/state every cycle");
         assert_eq!(s.header.stamp_ns, t_ns);
-        (g, r, s)
+        (flow, (g, r, s))
     }
 }
 
@@ -150,10 +162,19 @@ fn waits_for_inputs_then_runs_and_a_nan_freezes_the_goals() {
     let mut bad = x0;
     bad.tips[2].y = f64::NAN;
     r.feed(t - MS, &bad);
-    let (g, refs, s) = r.cycle(50, t);
+    let (flow, (g, refs, s)) = r.cycle_flow(50, t);
     assert_eq!(
         r.health.safe_reason(),
         Some((SafeReason::NonFinite, TIP_STATE + 2))
+    );
+    assert_eq!(flow, Flow::Stop, "a SAFE latch ends the task at once");
+    assert_eq!(s.phase_kind, TaskPhase::Failed.code());
+    let failure = r.mlc.sequencer().failure().cloned().expect("a failure");
+    assert_eq!(failure.reason, "safe");
+    let detail = failure.detail.unwrap_or_default();
+    assert!(
+        detail.contains("mlc-master") && detail.contains("finger/2/tip_state (from llc-finger-2)"),
+        "the failure names the input and its producer: {detail}"
     );
     let g = g.expect("frozen goal republished");
     assert_eq!(g.twist.linear, [0.0; 3]);
@@ -166,10 +187,11 @@ fn waits_for_inputs_then_runs_and_a_nan_freezes_the_goals() {
     for k in 51..60 {
         t += 10 * MS;
         r.feed(t - MS, &x0);
-        let (g2, _, s2) = r.cycle(k, t);
+        let (flow, (g2, _, s2)) = r.cycle_flow(k, t);
+        assert_eq!(flow, Flow::Stop);
         assert_eq!(g2.unwrap().pose, g.pose, "latched: the goal stays frozen");
         assert_eq!(s2.phase_time, phase_time);
-        assert_eq!(s2.phase_kind, TaskPhase::Approach.code());
+        assert_eq!(s2.phase_kind, TaskPhase::Failed.code());
     }
 }
 
@@ -188,9 +210,11 @@ fn a_stale_palm_state_latches_safe() {
         )
         .unwrap();
     }
-    let (g, _, _) = r.cycle(1, 21 * MS);
+    let (flow, (g, _, s)) = r.cycle_flow(1, 21 * MS);
     assert_eq!(r.health.safe_reason(), Some((SafeReason::StaleInput, 0)));
     assert!(g.is_some_and(|g| g.twist.linear == [0.0; 3]));
+    assert_eq!(flow, Flow::Stop, "a SAFE latch ends the task at once");
+    assert_eq!(s.phase_kind, TaskPhase::Failed.code());
 }
 
 #[test]
@@ -226,4 +250,47 @@ fn a_timeout_ends_the_run_with_task_state_failed() {
         ("approach", "timeout")
     );
     assert!(!r.health.is_safe());
+}
+
+#[test]
+fn a_safe_latch_below_ends_the_task_at_once_naming_the_process() {
+    let mut r = Rig::new("peersafe");
+    let x0 = initial_state();
+    let n = r._rt.names().clone();
+    let mut status = r
+        ._rt
+        .publisher::<handarm_msgs::ProcessStatus>(&n.status("llc-finger-1"))
+        .unwrap();
+    let mut t = 10 * MS;
+    for k in 0..20 {
+        r.feed(t - MS, &x0);
+        r.cycle(k, t);
+        t += 10 * MS;
+    }
+    let safe = handarm_msgs::ProcessStatus {
+        state: handarm_msgs::codes::ProcessState::Safe.code(),
+        safe_reason: SafeReason::StaleInput.code(),
+        safe_input: 0,
+        ..Default::default()
+    };
+    status.publish(t - 5 * MS, safe).unwrap();
+    r.feed(t - MS, &x0);
+    let (flow, (g, _, s)) = r.cycle_flow(20, t);
+    assert_eq!(
+        flow,
+        Flow::Stop,
+        "the task ends in the cycle that sees the latch"
+    );
+    assert_eq!(s.phase_kind, TaskPhase::Failed.code());
+    assert!(
+        g.is_some_and(|g| g.twist.linear == [0.0; 3] && g.twist.angular == [0.0; 3]),
+        "the goals are held still"
+    );
+    let failure = r.mlc.sequencer().failure().cloned().expect("a failure");
+    assert_eq!(failure.reason, "safe");
+    assert_eq!(
+        failure.detail.as_deref(),
+        Some("llc-finger-1 latched SAFE: a stale input (its input 0)")
+    );
+    assert!(!r.health.is_safe(), "mlc-master itself is not SAFE");
 }

@@ -1,7 +1,7 @@
 //! The `plant-sim` command line and the checked set-up of a run: the robot and scene files
 //! loaded, the tick rate agreed between the scene and the flags, `--duration` and
 //! `--command-max-age-ms` turned into ticks and nanoseconds. Everything that can refuse a
-//! run before a port is opened is here.
+//! run before a port is opened is here; `--check` stops after it.
 
 use std::path::PathBuf;
 
@@ -9,6 +9,7 @@ use clap::Parser;
 use handarm_model::HandArm;
 use handarm_runtime::{Args, ClockMode};
 
+use super::verdict::VerdictBounds;
 use crate::{PlantError, Scene};
 
 /// Freshness bound of the commands, ns: a few producer periods (llc-arm 2 ms, vllc-finger
@@ -40,6 +41,10 @@ pub struct Cli {
     /// Folder for `plant-sim.json` (none: no summary file).
     #[arg(long)]
     pub run_dir: Option<PathBuf>,
+    /// The task file: plant-sim reads only its `[verdict]` table, the bounds the truth holds
+    /// the run to (defaults without it).
+    #[arg(long)]
+    pub task: Option<PathBuf>,
     /// Stop by itself after this many simulated seconds (benches, tests).
     #[arg(long)]
     pub duration: Option<f64>,
@@ -85,10 +90,14 @@ pub struct Setup {
     pub command_max_age_ns: u64,
     /// real time: the world waits for every actuator's first command (`--wait-for-commands`)
     pub wait_for_commands: bool,
+    /// the truth's bounds (`--task`'s `[verdict]`)
+    pub verdict: VerdictBounds,
 }
 
 impl Setup {
-    /// Loads the robot and the scene and checks the rates against the command line.
+    /// Loads the robot and the scene (every field within its plausible range, the contacts and
+    /// joint stops against the integration step, see [`Scene::validate_with_robot`]) and
+    /// checks the rates against the command line.
     pub fn load(cli: &Cli) -> Result<Setup, PlantError> {
         let scene = Scene::load(&cli.scene)?;
         let tick_hz = scene.sim.tick_hz;
@@ -134,7 +143,13 @@ impl Setup {
             }
         };
         let model = HandArm::load(&cli.robot_urdf, &cli.robot_tendons)?;
+        scene.validate_with_robot(&cli.scene.display().to_string(), &model)?;
+        let verdict = match &cli.task {
+            Some(path) => VerdictBounds::from_task_file(path)?,
+            None => VerdictBounds::default(),
+        };
         Ok(Setup {
+            verdict,
             model,
             scene,
             tick_hz,

@@ -13,6 +13,7 @@ use nalgebra::Isometry3;
 
 use super::cli::Setup;
 use super::summary::{RunExtremes, RunSummary, support_target};
+use super::verdict::{LoadedGrasp, TaskView, VerdictBounds};
 use super::watchdog::{CommandWatch, Verdict};
 use crate::{Plant, PlantError, PlantInputs};
 
@@ -23,6 +24,9 @@ pub struct ConnectedPlant {
     ticks: u64,
     inputs: PlantInputs,
     extremes: RunExtremes,
+    grasp: LoadedGrasp,
+    task_view: Option<TaskView>,
+    bounds: VerdictBounds,
     target: Isometry3<f64>,
     arm_watch: CommandWatch,
     finger_watch: Vec<CommandWatch>,
@@ -67,6 +71,9 @@ impl ConnectedPlant {
             ticks: 0,
             inputs: PlantInputs::default(),
             extremes,
+            grasp: LoadedGrasp::new(setup.verdict.max_slide_m),
+            task_view: None,
+            bounds: setup.verdict,
             target: support_target(&setup.scene),
             arm_watch: CommandWatch::new(names.arm_joint_vel_ref(), setup.command_max_age_ns),
             finger_watch: (0..4)
@@ -169,6 +176,10 @@ impl ConnectedPlant {
             for i in 0..4 {
                 self.inputs.open[i] = t.grasp_closed[i] == 0;
             }
+            self.task_view = Some(TaskView {
+                phase_kind: t.phase_kind,
+                grasp_closed: t.grasp_closed.map(|c| c != 0),
+            });
             let over = [TaskPhase::Done.code(), TaskPhase::Failed.code()];
             if self.task_over.is_none() && over.contains(&t.phase_kind) {
                 tracing::info!(
@@ -189,11 +200,12 @@ impl ConnectedPlant {
     }
 
     /// Integrates one tick (`steps_per_tick` steps) under the current inputs, recording the
-    /// run's extremes after every step, then samples the sensors.
+    /// run's extremes and the loaded grasp after every step, then samples the sensors.
     pub fn advance(&mut self) -> Result<(), PlantError> {
         for _ in 0..self.steps_per_tick {
             self.plant.step(&self.inputs)?;
             self.extremes.observe(&self.plant);
+            self.grasp.observe(&self.plant, self.task_view.as_ref());
         }
         self.plant.sample_sensors();
         self.ticks += 1;
@@ -222,7 +234,13 @@ impl ConnectedPlant {
 
     /// The run summary at the current state.
     pub fn summary(&self) -> RunSummary {
-        self.extremes.summary(&self.plant, self.ticks, &self.target)
+        self.extremes.summary(
+            &self.plant,
+            self.ticks,
+            &self.target,
+            &self.grasp,
+            &self.bounds,
+        )
     }
 
     /// The watchdogs: arm first, then fingers 0-3.

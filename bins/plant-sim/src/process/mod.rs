@@ -42,6 +42,7 @@ mod connected;
 mod lockstep;
 mod realtime;
 mod summary;
+mod verdict;
 mod watchdog;
 
 use handarm_runtime::{ClockMode, Process};
@@ -50,6 +51,9 @@ pub use cli::{COMMAND_MAX_AGE_NS, Cli, POWER_ON_TIMEOUT_NS, Setup};
 pub use connected::ConnectedPlant;
 pub use realtime::MAX_CATCHUP_TICKS;
 pub use summary::{PoseJson, RunExtremes, RunSummary, SUMMARY_FILE, support_target, write_summary};
+pub use verdict::{
+    Check, LoadedGrasp, LoadedGraspFigures, TaskView, TruthVerdict, VerdictBounds, judge,
+};
 pub use watchdog::{CommandWatch, Verdict};
 
 use crate::PlantError;
@@ -66,12 +70,23 @@ pub enum EndReason {
     Duration,
     /// Every lockstep participant said bye.
     ParticipantsLeft,
+    /// `--check`: the inputs were loaded and validated, nothing was run.
+    Checked,
 }
 
 /// Runs the `plant-sim` process until an orderly stop; writes `plant-sim.json` into
 /// `--run-dir`. A lockstep fault (a participant not acking in time) is an error naming it.
+///
+/// With `--check` it loads and validates the robot, the scene and the rates, builds the
+/// plant once (the initial posture against the joint limits), says `plant-sim: inputs
+/// valid` on stderr and returns [`EndReason::Checked`] without joining the domain.
 pub fn run(cli: &Cli) -> Result<EndReason, PlantError> {
     let setup = Setup::load(cli)?;
+    if cli.rt.check {
+        crate::Plant::new(&setup.model, &setup.scene)?;
+        handarm_runtime::eprintln_quiet!("{PROCESS_NAME}: inputs valid");
+        return Ok(EndReason::Checked);
+    }
     handarm_runtime::init_tracing(cli.rt.log_format)?;
     let mut p = Process::new(PROCESS_NAME, &cli.rt)?;
     let mut world = ConnectedPlant::new(&setup, p.runtime())?;

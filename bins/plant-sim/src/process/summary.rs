@@ -1,7 +1,8 @@
 //! The run summary `plant-sim.json` (docs/DESIGN.md, "Run summaries and verdicts"): the
 //! run-long extremes observed after every integration step ([`RunExtremes`]), the final
-//! object pose measured against where the task should leave it ([`support_target`]), and
-//! the file itself ([`write_summary`]). Only simulated-time quantities, so that two
+//! object pose measured against where the task should leave it ([`support_target`]), the
+//! loaded grasp's figures and the truth's verdict (`verdict`), and the file itself
+//! ([`write_summary`]). Only simulated-time quantities, so that two
 //! lockstep runs give the same bytes.
 
 use std::path::{Path, PathBuf};
@@ -9,6 +10,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use serde::Serialize;
 
+use super::verdict::{LoadedGrasp, LoadedGraspFigures, TruthVerdict, VerdictBounds, judge};
 use crate::{Plant, PlantError, Scene};
 
 /// Name of the run summary in `--run-dir`.
@@ -58,6 +60,11 @@ pub struct RunSummary {
     pub slip_events: [u64; 4],
     /// max over steps and arm joints of |qdot| / URDF velocity limit
     pub max_arm_qdot_ratio: f64,
+    /// the figures over the loaded grasp only (first coordinated phase to the hand opening),
+    /// apart from the whole-run figures above
+    pub loaded_grasp: LoadedGraspFigures,
+    /// the truth's verdict: the loaded grasp and the final pose against the task's bounds
+    pub truth: TruthVerdict,
 }
 
 /// Where the task should leave the object: resting centred on the top face of the support
@@ -114,20 +121,33 @@ impl RunExtremes {
     }
 
     /// The summary of the run so far, with the plant's final state.
-    pub fn summary(&self, plant: &Plant, ticks: u64, target: &Isometry3<f64>) -> RunSummary {
+    pub fn summary(
+        &self,
+        plant: &Plant,
+        ticks: u64,
+        target: &Isometry3<f64>,
+        grasp: &LoadedGrasp,
+        bounds: &VerdictBounds,
+    ) -> RunSummary {
         let pose = plant.object().pose();
         let slips = plant.truth().contacts.map(|c| c.slips);
+        let final_pos_err_m = (pose.translation.vector - target.translation.vector).norm();
+        let final_rot_err_rad = pose.rotation.angle_to(&target.rotation);
+        let loaded_grasp = grasp.figures();
+        let truth = judge(&loaded_grasp, final_pos_err_m, final_rot_err_rad, bounds);
         RunSummary {
             sim_time_s: plant.time(),
             ticks,
             final_object_pose: PoseJson::from(&pose),
             support_target: PoseJson::from(target),
-            final_pos_err_m: (pose.translation.vector - target.translation.vector).norm(),
-            final_rot_err_rad: pose.rotation.angle_to(&target.rotation),
+            final_pos_err_m,
+            final_rot_err_rad,
             min_tension_t1_t4_n: self.min_tension,
             min_friction_margin_rad: self.min_margin,
             slip_events: slips,
             max_arm_qdot_ratio: self.max_qdot_ratio,
+            loaded_grasp,
+            truth,
         }
     }
 }
@@ -197,7 +217,13 @@ mod tests {
         }
         assert!(want_ratio > 0.0);
         let target = support_target(&scene);
-        let s = rec.summary(&plant, 20, &target);
+        let s = rec.summary(
+            &plant,
+            20,
+            &target,
+            &LoadedGrasp::new(0.005),
+            &VerdictBounds::default(),
+        );
         assert_eq!(s.ticks, 20);
         assert_eq!(s.sim_time_s, plant.time());
         assert!(s.max_arm_qdot_ratio >= want_ratio - 1e-15);
@@ -225,9 +251,12 @@ mod tests {
             "min_friction_margin_rad",
             "slip_events",
             "max_arm_qdot_ratio",
+            "loaded_grasp",
+            "truth",
         ] {
             assert!(json.get(key).is_some(), "summary lacks {key}");
         }
-        assert_eq!(json.as_object().unwrap().len(), 10);
+        assert_eq!(json.as_object().unwrap().len(), 12);
+        assert_eq!(json["truth"]["result"], "failed", "no grasp: not ok");
     }
 }
