@@ -59,6 +59,48 @@ fn assert_thesis_bounds(run: &Run) {
     }
     let v = run.num("/plant/max_arm_qdot_ratio");
     assert!(v <= 1.0, "arm joint velocity reached {v} x its limit");
+    // The truth agrees, over the loaded grasp: the box held from lift to release (fingertips
+    // still on it within a millimetre), tendons tense and contacts inside their cones there.
+    assert_eq!(s["result"], "ok", "result: {:#}", s["plant"]["truth"]);
+    assert_eq!(s["plant"]["truth"]["result"], "ok");
+    let g = &s["plant"]["loaded_grasp"];
+    let start = run.num("/plant/loaded_grasp/start_s");
+    let end = run.num("/plant/loaded_grasp/end_s");
+    let lift = s["task"]["phases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "lift")
+        .expect("a lift phase");
+    assert!(
+        (start - lift["start_s"].as_f64().unwrap()).abs() < 0.02,
+        "the loaded grasp starts with lift: {start} s"
+    );
+    assert!(end > start + 10.0, "loaded until release: {end} s");
+    for (i, x) in g["max_slide_m"].as_array().unwrap().iter().enumerate() {
+        let x = x.as_f64().unwrap();
+        assert!(x < 1e-3, "finger {i} slid {x} m along the box");
+    }
+    let margin = run.num("/plant/loaded_grasp/min_friction_margin_rad");
+    assert!(
+        margin > 0.0,
+        "a contact left its cone under load: {margin} rad"
+    );
+    for (i, t) in g["min_tension_t1_t4_n"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .enumerate()
+    {
+        if let Some(t) = t.as_f64() {
+            let whole = s["plant"]["min_tension_t1_t4_n"][i].as_f64().unwrap();
+            assert!(t > 0.0, "finger {i}: slack under load ({t} N)");
+            assert!(
+                t >= whole,
+                "finger {i}: the loaded minimum {t} N is within the whole-run one {whole} N"
+            );
+        }
+    }
 }
 
 #[test]

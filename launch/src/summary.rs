@@ -186,17 +186,54 @@ pub fn render(summary: &Value, loops: &BTreeMap<String, LoopStats>, wall_s: f64)
             num(plant, &["final_rot_err_rad"]).unwrap_or(f64::NAN)
         );
     }
-    if let Some(t) = plant["min_tension_t1_t4_n"].as_array() {
-        let v: Vec<String> = t
-            .iter()
-            .map(|x| format!("{:.2}", x.as_f64().unwrap_or(f64::NAN)))
-            .collect();
-        let _ = writeln!(out, "least T1-T4 tension per finger: [{}] N", v.join(", "));
+    let list = |v: &Value, scale: f64, digits: usize| -> String {
+        let items: Vec<String> = v
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .map(|x| match x.as_f64() {
+                        Some(x) => format!("{:.*}", digits, x * scale),
+                        None => "-".to_owned(),
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        format!("[{}]", items.join(", "))
+    };
+    let g = &plant["loaded_grasp"];
+    match num(g, &["start_s"]) {
+        Some(start) => {
+            let end = num(g, &["end_s"]).map_or("end".to_owned(), |e| format!("{e:.2} s"));
+            let _ = writeln!(out, "loaded grasp {start:.2} s - {end}:");
+            let _ = writeln!(
+                out,
+                "  slide along the fingertips max {} mm, longest contact gap {:.1} ms, slip events {}",
+                list(&g["max_slide_m"], 1e3, 2),
+                num(g, &["max_contact_gap_s"]).unwrap_or(f64::NAN) * 1e3,
+                g["slip_events"]
+            );
+            let _ = writeln!(
+                out,
+                "  least T1-T4 tension per finger {} N, worst friction-cone margin {:.3} rad, least normal force {:.2} N",
+                list(&g["min_tension_t1_t4_n"], 1.0, 2),
+                num(g, &["min_friction_margin_rad"]).unwrap_or(f64::NAN),
+                num(g, &["min_normal_force_n"]).unwrap_or(f64::NAN)
+            );
+        }
+        None if g.is_object() => {
+            let _ = writeln!(
+                out,
+                "loaded grasp: never (the task did not reach a coordinated phase)"
+            );
+        }
+        None => {}
     }
-    if let Some(m) = num(plant, &["min_friction_margin_rad"]) {
+    if plant["min_tension_t1_t4_n"].is_array() {
         let _ = writeln!(
             out,
-            "worst friction-cone margin: {m:.3} rad; slip events: {}",
+            "whole run (start-up and close included): least T1-T4 tension {} N, worst friction-cone margin {:.3} rad, slip events {}",
+            list(&plant["min_tension_t1_t4_n"], 1.0, 2),
+            num(plant, &["min_friction_margin_rad"]).unwrap_or(f64::NAN),
             plant["slip_events"]
         );
     }
@@ -322,5 +359,47 @@ mod tests {
         let bad_task = with_parts(json!({"result": "failed"}), truth("ok", &[]));
         assert_eq!(bad_task["result"], "failed");
         assert_eq!(verdict(&bad_task).1, ["task: failed"]);
+    }
+
+    #[test]
+    fn the_loaded_grasp_is_shown_apart_from_the_whole_run() {
+        let mut plant = truth("ok", &[]);
+        plant["min_tension_t1_t4_n"] = json!([0.01, 1.74, 1.82, 2.4]);
+        plant["min_friction_margin_rad"] = json!(0.042);
+        plant["slip_events"] = json!([0, 0, 0, 0]);
+        plant["loaded_grasp"] = json!({
+            "start_s": 6.91, "end_s": 26.64,
+            "max_slide_m": [0.0003, 0.0001, 0.0001, 0.0],
+            "first_slide_over_bound_s": null, "max_contact_gap_s": 0.0, "first_slip_s": null,
+            "slip_events": [0, 0, 0, 0],
+            "min_tension_t1_t4_n": [2.84, 4.46, 4.35, null],
+            "min_friction_margin_rad": 0.0497, "min_normal_force_n": 0.5
+        });
+        let table = render(
+            &with_parts(json!({"result": "ok"}), plant),
+            &BTreeMap::new(),
+            1.0,
+        );
+        assert!(table.contains("loaded grasp 6.91 s - 26.64 s:"), "{table}");
+        assert!(
+            table.contains("least T1-T4 tension per finger [2.84, 4.46, 4.35, -] N, worst friction-cone margin 0.050 rad"),
+            "{table}"
+        );
+        assert!(
+            table.contains("slide along the fingertips max [0.30, 0.10, 0.10, 0.00] mm"),
+            "{table}"
+        );
+        assert!(
+            table.contains("whole run (start-up and close included): least T1-T4 tension [0.01, 1.74, 1.82, 2.40] N, worst friction-cone margin 0.042 rad"),
+            "{table}"
+        );
+        let mut never = truth("failed", &["grasp_loaded: no figure"]);
+        never["loaded_grasp"] = json!({"start_s": null});
+        let table = render(
+            &with_parts(json!({"result": "failed"}), never),
+            &BTreeMap::new(),
+            1.0,
+        );
+        assert!(table.contains("loaded grasp: never"), "{table}");
     }
 }
