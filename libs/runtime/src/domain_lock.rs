@@ -56,32 +56,10 @@ impl DomainLock {
     /// `Ok(None)`: `LOCK_NB` and another process holds the lock.
     fn take(domain: &str, op: libc::c_int) -> Result<Option<Self>, RuntimeError> {
         let path = lock_path(domain);
-        let err = |what: String| RuntimeError::DomainLock {
-            path: path.display().to_string(),
-            what,
-        };
-        loop {
-            let file = OpenOptions::new()
-                .read(true)
-                .write(true)
-                .create(true)
-                .truncate(false)
-                .open(&path)
-                .map_err(|e| err(format!("open: {e}")))?;
-            match flock(&file, op) {
-                Ok(()) => {}
-                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(None),
-                Err(e) => return Err(err(format!("flock: {e}"))),
-            }
-            let ours = file.metadata().map_err(|e| err(format!("fstat: {e}")))?;
-            match std::fs::metadata(&path) {
-                Ok(now) if now.ino() == ours.ino() && now.dev() == ours.dev() => {
-                    return Ok(Some(Self { file, path }));
-                }
-                // unlinked (or replaced) by a remover between our open and our lock: again
-                _ => continue,
-            }
-        }
+        Ok(match lock_file(&path, op)? {
+            Taken::Locked(file) => Some(Self { file, path }),
+            Taken::Busy(_) => None,
+        })
     }
 
     /// Joins the domain: a shared lock, held until the handle is dropped or
@@ -163,39 +141,61 @@ impl LauncherLock {
     pub fn acquire(domain: &str) -> Result<LauncherLock, RuntimeError> {
         handarm_msgs::ServiceNames::new(domain)?;
         let path = launcher_lock_path(domain);
-        let err = |what: String| RuntimeError::DomainLock {
-            path: path.display().to_string(),
-            what,
+        let file = match lock_file(&path, libc::LOCK_EX | libc::LOCK_NB)? {
+            Taken::Locked(file) => file,
+            Taken::Busy(file) => {
+                return Err(RuntimeError::DomainInUse {
+                    domain: domain.to_owned(),
+                    launcher_pid: read_pid(&file),
+                    path: path.display().to_string(),
+                });
+            }
         };
-        loop {
-            let file = OpenOptions::new()
-                .read(true)
-                .write(true)
-                .create(true)
-                .truncate(false)
-                .open(&path)
-                .map_err(|e| err(format!("open: {e}")))?;
-            match flock(&file, libc::LOCK_EX | libc::LOCK_NB) {
-                Ok(()) => {}
-                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
-                    return Err(RuntimeError::DomainInUse {
-                        domain: domain.to_owned(),
-                        launcher_pid: read_pid(&file),
-                        path: path.display().to_string(),
-                    });
-                }
-                Err(e) => return Err(err(format!("flock: {e}"))),
-            }
-            if !same_file(&file, &path) {
-                continue; // unlinked by its last holder between our open and our lock
-            }
-            use std::io::Write;
-            let mut f = &file;
-            f.set_len(0)
-                .and_then(|()| writeln!(f, "{}", std::process::id()))
-                .map_err(|e| err(format!("write pid: {e}")))?;
-            return Ok(LauncherLock { file, path });
+        use std::io::Write;
+        let mut f = &file;
+        f.set_len(0)
+            .and_then(|()| writeln!(f, "{}", std::process::id()))
+            .map_err(|e| RuntimeError::DomainLock {
+                path: path.display().to_string(),
+                what: format!("write pid: {e}"),
+            })?;
+        Ok(LauncherLock { file, path })
+    }
+}
+
+/// What [`lock_file`] got.
+enum Taken {
+    /// the lock, on the file the path names now
+    Locked(File),
+    /// `LOCK_NB` and another process holds the lock (the file is open, unlocked)
+    Busy(File),
+}
+
+/// Opens (creating it if needed) and locks `path` with `op` (`LOCK_SH`, `LOCK_EX`, with or
+/// without `LOCK_NB`), retrying while a remover unlinks it under us: a lock held on a file
+/// the path no longer names would guard nothing.
+fn lock_file(path: &std::path::Path, op: libc::c_int) -> Result<Taken, RuntimeError> {
+    let err = |what: String| RuntimeError::DomainLock {
+        path: path.display().to_string(),
+        what,
+    };
+    loop {
+        let file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(path)
+            .map_err(|e| err(format!("open: {e}")))?;
+        match flock(&file, op) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(Taken::Busy(file)),
+            Err(e) => return Err(err(format!("flock: {e}"))),
         }
+        if same_file(&file, path) {
+            return Ok(Taken::Locked(file));
+        }
+        // unlinked (or replaced) by a remover between our open and our lock: again
     }
 }
 
