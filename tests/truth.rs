@@ -9,16 +9,32 @@ use handarm_system_tests::{Scratch, root};
 
 /// The lockstep launch file with the thesis scene's `from` replaced by `to`, in `s`'s folder.
 fn variant(s: &Scratch, from: &str, to: &str) -> String {
+    variant_with_task(s, from, to, &[])
+}
+
+/// [`variant`], the thesis task file edited by `task_edits` (from, to) too.
+fn variant_with_task(s: &Scratch, from: &str, to: &str, task_edits: &[(&str, &str)]) -> String {
     let scene = std::fs::read_to_string(root().join("scenes/thesis.toml")).unwrap();
     assert!(scene.contains(from), "the thesis scene has no {from:?}");
     let scene_path = s.dir.join("scene.toml");
     std::fs::write(&scene_path, scene.replacen(from, to, 1)).unwrap();
+    let mut task = std::fs::read_to_string(root().join("tasks/thesis.toml")).unwrap();
+    for (a, b) in task_edits {
+        assert!(task.contains(a), "the thesis task has no {a:?}");
+        task = task.replacen(a, b, 1);
+    }
+    let task_path = s.dir.join("task.toml");
+    std::fs::write(&task_path, task).unwrap();
     let launch = std::fs::read_to_string(root().join("launch/sim-lockstep.toml")).unwrap();
     let abs = |rel: &str| root().join(rel).display().to_string();
     let launch = launch
         .replace(
             "\"../scenes/thesis.toml\"",
             &format!("{:?}", scene_path.display().to_string()),
+        )
+        .replace(
+            "\"../tasks/thesis.toml\"",
+            &format!("{:?}", task_path.display().to_string()),
         )
         .replace("\"../robots/", &format!("\"{}/", abs("robots")))
         .replace("\"../tasks/", &format!("\"{}/", abs("tasks")));
@@ -70,6 +86,53 @@ fn a_heavier_box_that_slips_fails_the_run_and_the_mlc_sees_the_slip() {
     assert!(
         out.contains("result: failed") || out.contains("failed"),
         "{out}"
+    );
+    s.assert_no_shm_leftovers();
+}
+
+#[test]
+fn a_grasp_that_slides_is_not_ok_even_when_the_controllers_say_so() {
+    let s = Scratch::new("slide");
+    // 15 % heavier, and the MLC's grasp watch blinded: the fingertips slide along the box in
+    // the lift, the box follows late, and every phase converges on the MLC's estimate
+    let launch = variant_with_task(
+        &s,
+        "mass = 0.1 ",
+        "mass = 0.115 ",
+        &[
+            ("vibration_floor_mps2 = 0.5", "vibration_floor_mps2 = 100.0"),
+            ("distance_tol_m = 0.003", "distance_tol_m = 0.05"),
+        ],
+    );
+    let run = s.launch(&launch, &["--quiet", "--no-record"]);
+    let sum = &run.summary;
+    assert_eq!(
+        sum["task"]["result"], "ok",
+        "the controllers' view: {:#}",
+        sum["task"]
+    );
+    assert_eq!(sum["ended"], "completed");
+    assert_eq!(
+        sum["result"], "failed",
+        "the truth disagrees: {:#}",
+        sum["plant"]["truth"]
+    );
+    assert_eq!(run.out.status.code(), Some(1), "{}", run.stderr());
+    let failed: Vec<&str> = sum["plant"]["truth"]["checks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| c["ok"] == false)
+        .filter_map(|c| c["name"].as_str())
+        .collect();
+    assert!(
+        failed.contains(&"slide_along_fingertips") && failed.contains(&"slip_events"),
+        "{failed:?}"
+    );
+    let out = run.stdout();
+    assert!(
+        out.contains("truth check failed: slide_along_fingertips"),
+        "the launcher names the check:\n{out}"
     );
     s.assert_no_shm_leftovers();
 }
