@@ -227,12 +227,14 @@ impl MlcMaster {
         for (i, g) in self.tips.iter_mut().enumerate() {
             tips[i] = g.read(tick, health)?.copied();
         }
-        if let Some((reason, input)) = health.safe_reason() {
+        let running = self.seq.status() == Status::Running;
+        if let Some((reason, input)) = health.safe_reason().filter(|_| running) {
             let detail = safe_detail(PROCESS_NAME, reason.code(), &input_name(input));
             self.seq.abort_safe(t, detail);
         }
         for (name, sub) in &mut self.peers {
             if let Some(st) = sub.read(tick)?
+                && self.seq.status() == Status::Running
                 && ProcessState::try_from(st.state) == Ok(ProcessState::Safe)
             {
                 let input = if st.safe_input == u32::MAX {

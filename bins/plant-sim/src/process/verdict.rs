@@ -233,32 +233,33 @@ impl LoadedGrasp {
     /// Takes in the plant's state after a step, under the task state `task`.
     pub fn observe(&mut self, plant: &Plant, task: Option<&TaskView>) {
         let t = plant.time();
-        let object = plant.object().pose();
-        let tips = plant.tip_positions();
-        let contacts = plant.contacts();
         if let Some(task) = task {
-            let coordinated =
-                TaskPhase::try_from(task.phase_kind).is_ok_and(TaskPhase::is_coordinated);
-            if self.anchors.is_none() && coordinated && task.grasp_closed.iter().any(|c| *c) {
-                let inv = object.inverse();
+            let closed = task.grasp_closed.iter().any(|c| *c);
+            if self.anchors.is_none()
+                && closed
+                && TaskPhase::try_from(task.phase_kind).is_ok_and(TaskPhase::is_coordinated)
+            {
+                let inv = plant.object().pose().inverse();
+                let tips = plant.tip_positions();
                 self.anchors = Some(std::array::from_fn(|i| {
                     (inv * Point3::from(Vector3::from(tips[i]))).coords
                 }));
                 self.closed = task.grasp_closed;
                 self.start_s = Some(t);
-                self.slips_at_start = contacts.map(|c| c.slips);
-            } else if self.loaded() && !task.grasp_closed.iter().any(|c| *c) {
+                self.slips_at_start = plant.contacts().map(|c| c.slips);
+            } else if self.loaded() && !closed {
                 self.ended = true;
                 self.end_s = Some(t);
             }
         }
-        if !self.loaded() {
-            return;
-        }
-        let Some(anchors) = self.anchors else {
+        // nothing to follow before the grasp loads and after the hand opens
+        let Some(anchors) = self.anchors.filter(|_| !self.ended) else {
             return;
         };
+        let object = plant.object().pose();
         let inv = object.inverse();
+        let tips = plant.tip_positions();
+        let contacts = plant.contacts();
         for i in 0..FINGERS {
             if !self.closed[i] {
                 continue;
