@@ -9,7 +9,7 @@ use nalgebra::{SVector, Vector3, Vector4};
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
-#[type_name("handarm.FingertipRef.v1")]
+#[type_name("handarm.FingertipRef.v2")]
 pub struct FingertipRef {
     /// Common header.
     pub header: Header,
@@ -18,10 +18,17 @@ pub struct FingertipRef {
     /// Always zero.
     #[cfg_attr(feature = "serde", serde(skip))]
     pub _reserved: u32,
-    /// Contact-point position reference, m, palm frame.
+    /// Contact-point position reference, m, palm frame: on the object's surface while a
+    /// normal force is commanded (the force loop moves the point inside it).
     pub position: [f64; 3],
     /// Contact-point velocity reference (feed-forward), m/s, palm frame.
     pub velocity: [f64; 3],
+    /// Inward unit normal of the object's surface at the contact, palm frame: the direction
+    /// the fingertip pushes; zero while no force is commanded.
+    pub normal: [f64; 3],
+    /// Normal force the fingertip is to apply on the object, N (>= 0); 0: position control
+    /// only (the force loop is off and its offset zero).
+    pub normal_force: f64,
 }
 
 impl FingertipRef {
@@ -38,7 +45,20 @@ impl FingertipRef {
             _reserved: 0,
             position: (*position).into(),
             velocity: (*velocity).into(),
+            normal: [0.0; 3],
+            normal_force: 0.0,
         }
+    }
+    /// The same reference with a normal force `force` (N) along the inward unit normal
+    /// `normal` (palm frame).
+    pub fn with_force(mut self, normal: &Vector3<f64>, force: f64) -> Self {
+        self.normal = (*normal).into();
+        self.normal_force = force;
+        self
+    }
+    /// Inward contact normal, palm frame (zero without a force).
+    pub fn normal_vec(&self) -> Vector3<f64> {
+        Vector3::from(self.normal)
     }
     /// Position reference, m, palm frame.
     pub fn position_vec(&self) -> Vector3<f64> {
@@ -51,11 +71,11 @@ impl FingertipRef {
 }
 
 /// `finger/<i>/tip_state`, from llc-finger: contact-point position from the finger's forward
-/// kinematics.
+/// kinematics, and the fingertip force from the tendon tensions.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
-#[type_name("handarm.FingertipState.v1")]
+#[type_name("handarm.FingertipState.v2")]
 pub struct FingertipState {
     /// Common header.
     pub header: Header,
@@ -66,6 +86,13 @@ pub struct FingertipState {
     pub _reserved: u32,
     /// Contact-point position, m, palm frame.
     pub position: [f64; 3],
+    /// Force the fingertip applies on what it touches, N, palm frame: `J^+T tau` from the
+    /// tendons' joint torques, less its value with the finger free (the tare).
+    pub force: [f64; 3],
+    /// The force loop's offset of the position reference along the contact normal, m
+    /// (0 without a normal force ref): the reference the finger tracks is
+    /// `position ref + squeeze normal`.
+    pub squeeze: f64,
 }
 
 impl FingertipState {
@@ -76,11 +103,24 @@ impl FingertipState {
             finger,
             _reserved: 0,
             position: (*position).into(),
+            force: [0.0; 3],
+            squeeze: 0.0,
         }
+    }
+    /// The same state with the fingertip force `force` (N, palm frame) and the force
+    /// loop's offset `squeeze` (m).
+    pub fn with_force(mut self, force: &Vector3<f64>, squeeze: f64) -> Self {
+        self.force = (*force).into();
+        self.squeeze = squeeze;
+        self
     }
     /// Position, m, palm frame.
     pub fn position_vec(&self) -> Vector3<f64> {
         Vector3::from(self.position)
+    }
+    /// Fingertip force on the object, N, palm frame.
+    pub fn force_vec(&self) -> Vector3<f64> {
+        Vector3::from(self.force)
     }
 }
 
@@ -121,7 +161,7 @@ impl FingerJointVelRef {
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
-#[type_name("handarm.FingerJointState.v1")]
+#[type_name("handarm.FingerJointState.v2")]
 pub struct FingerJointState {
     /// Common header.
     pub header: Header,
@@ -134,10 +174,13 @@ pub struct FingerJointState {
     pub q: [f64; FINGER_JOINTS],
     /// Joint velocities q_dot, rad/s, finger-local joints 1-4.
     pub q_dot: [f64; FINGER_JOINTS],
+    /// Joint torques the tendons apply, `-A^T f` (4.63)-(4.65) from the tension estimates,
+    /// N m, finger-local joints 1-4.
+    pub tendon_torque: [f64; FINGER_JOINTS],
 }
 
 impl FingerJointState {
-    /// A sample from nalgebra vectors.
+    /// A sample from nalgebra vectors (tendon torques zero).
     pub fn new(header: Header, finger: u32, q: &Vector4<f64>, q_dot: &Vector4<f64>) -> Self {
         Self {
             header,
@@ -145,7 +188,17 @@ impl FingerJointState {
             _reserved: 0,
             q: (*q).into(),
             q_dot: (*q_dot).into(),
+            tendon_torque: [0.0; FINGER_JOINTS],
         }
+    }
+    /// The same sample with the tendons' joint torques `tau` (N m).
+    pub fn with_tendon_torque(mut self, tau: &Vector4<f64>) -> Self {
+        self.tendon_torque = (*tau).into();
+        self
+    }
+    /// Joint torques the tendons apply, N m.
+    pub fn tendon_torque_vec(&self) -> Vector4<f64> {
+        Vector4::from(self.tendon_torque)
     }
     /// Joint angles, rad.
     pub fn q_vec(&self) -> Vector4<f64> {

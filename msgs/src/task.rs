@@ -10,7 +10,7 @@ use iceoryx2::prelude::*;
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[repr(C)]
-#[type_name("handarm.TaskState.v1")]
+#[type_name("handarm.TaskState.v2")]
 pub struct TaskState {
     /// Common header.
     pub header: Header,
@@ -31,4 +31,10 @@ pub struct TaskState {
     pub error: [f64; 6],
     /// Current MLC gains (gamma_H, gamma_A), 1/s (4.32).
     pub gains: [f64; 2],
+    /// Per finger, the normal force the MLC commands on the object, N: the grasp force
+    /// planned from the load (2.96)-(2.107), ramped in while the hand closes; 0 for a
+    /// finger without a force ref.
+    pub normal_force_ref: [f64; FINGERS],
+    /// Per finger, the normal force the fingertip reports (from its tendons), N.
+    pub normal_force: [f64; FINGERS],
 }

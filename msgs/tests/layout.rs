@@ -59,14 +59,15 @@ fn palm_state() {
 
 #[test]
 fn fingertip_ref() {
-    pin!(FingertipRef, size 72, align 8, name "handarm.FingertipRef.v1",
-        { header: 0, finger: 16, _reserved: 20, position: 24, velocity: 48 });
+    pin!(FingertipRef, size 104, align 8, name "handarm.FingertipRef.v2",
+        { header: 0, finger: 16, _reserved: 20, position: 24, velocity: 48, normal: 72,
+          normal_force: 96 });
 }
 
 #[test]
 fn fingertip_state() {
-    pin!(FingertipState, size 48, align 8, name "handarm.FingertipState.v1",
-        { header: 0, finger: 16, _reserved: 20, position: 24 });
+    pin!(FingertipState, size 80, align 8, name "handarm.FingertipState.v2",
+        { header: 0, finger: 16, _reserved: 20, position: 24, force: 48, squeeze: 72 });
 }
 
 #[test]
@@ -77,8 +78,8 @@ fn finger_joint_vel_ref() {
 
 #[test]
 fn finger_joint_state() {
-    pin!(FingerJointState, size 88, align 8, name "handarm.FingerJointState.v1",
-        { header: 0, finger: 16, _reserved: 20, q: 24, q_dot: 56 });
+    pin!(FingerJointState, size 120, align 8, name "handarm.FingerJointState.v2",
+        { header: 0, finger: 16, _reserved: 20, q: 24, q_dot: 56, tendon_torque: 88 });
 }
 
 #[test]
@@ -137,7 +138,8 @@ fn estop() {
 
 #[test]
 fn task_state() {
-    pin!(TaskState, size 224, align 8, name "handarm.TaskState.v1",
+    pin!(TaskState, size 288, align 8, name "handarm.TaskState.v2",
         { header: 0, phase_index: 16, phase_kind: 20, grasp_closed: 24, phase_time: 40,
-          object_ref: 48, object_est: 104, error: 160, gains: 208 });
+          object_ref: 48, object_est: 104, error: 160, gains: 208, normal_force_ref: 224,
+          normal_force: 256 });
 }

@@ -79,7 +79,7 @@ impl LlcTask for ArmCore {
     }
 
     fn step(
-        &self,
+        &mut self,
         joints: Option<ArmJointState>,
         goal: Option<PalmGoal>,
         dt_s: f64,

@@ -8,6 +8,7 @@
 //! ([`handarm_runtime::llc_config!`], [`LlcConfig`](handarm_runtime::llc::LlcConfig)); this
 //! file is the schema: the goal's field name, the defaults and their reasons.
 
+use handarm_control::force::ForceLoopConfig;
 use handarm_control::llc::FingerLlcConfig;
 use serde::Deserialize;
 
@@ -17,6 +18,8 @@ use serde::Deserialize;
 pub struct Config {
     /// The finger law.
     pub law: FingerLlcConfig,
+    /// The grasp-force loop: gain, limits, filter and tare time constants.
+    pub force: ForceLoopConfig,
     /// Freshness bounds and validation thresholds.
     pub safety: Safety,
 }

@@ -8,7 +8,15 @@
 //! direction kept ([`scale_into_limits`]); then any component that would carry a joint past
 //! its position limit within one period is cut. Before the first ref, and in SAFE, the
 //! command is zero (the finger holds).
+//!
+//! The grasp force: the fingertip force `J_L^+T tau` from the tendons' joint torques that
+//! vllc-finger reports ([`handarm_control::force::tip_force`], (2.26), (4.63)), tared while
+//! no force is commanded, goes out on `tip_state`; with a normal force ref on `tip_ref`,
+//! the force loop ([`handarm_control::force::ForceLoop`]) moves the position ref along the
+//! inward contact normal by its offset `s`, so the finger presses until the tendons say the
+//! force is there.
 
+use handarm_control::force::{ForceLoop, ForceLoopOutput, tip_force};
 use handarm_control::llc::{
     FINGER_JOINTS, FingerLlc, FingerLlcInput, FingerLlcOutput, scale_into_limits,
 };
@@ -47,6 +55,9 @@ pub struct FingerOutputs {
     /// `finger/<i>/tip_state`: contact-point position, m, palm frame; `None` without a
     /// valid joint state.
     pub tip: Option<Vector3<f64>>,
+    /// the fingertip force on the object (tared, N, palm frame) and the force loop's
+    /// offset along the normal (m)
+    pub force: Option<ForceLoopOutput>,
     /// The law's full output when it ran this cycle (before limit scaling).
     pub law: Option<FingerLlcOutput>,
     /// Whether the command was clamped (velocity scaling or position cut).
@@ -54,10 +65,11 @@ pub struct FingerOutputs {
 }
 
 impl FingerOutputs {
-    fn hold(tip: Option<Vector3<f64>>) -> Self {
+    fn hold(tip: Option<Vector3<f64>>, force: Option<ForceLoopOutput>) -> Self {
         Self {
             vel_ref: FingerVector::zeros(),
             tip,
+            force,
             law: None,
             clamped: false,
         }
@@ -74,6 +86,8 @@ pub struct FingerCore {
     qdot_max: FingerVector,
     /// allowed excess of a measured angle over its limit, rad
     range_margin: f64,
+    /// the grasp-force loop (state between cycles)
+    force: ForceLoop,
 }
 
 impl FingerCore {
@@ -106,6 +120,7 @@ impl FingerCore {
             chain,
             qdot_max,
             range_margin: config.safety.joint_range_margin_mrad as f64 * 1e-3,
+            force: ForceLoop::new(config.force)?,
         })
     }
 
@@ -144,37 +159,47 @@ impl FingerCore {
     }
 
     /// One cycle with period `dt_s`. Latches SAFE in `health` on an out-of-range joint
-    /// state, a sample of another finger, or a failing law; in SAFE the command is zero.
-    pub fn step(&self, inputs: &FingerInputs, dt_s: f64, health: &mut Health) -> FingerOutputs {
+    /// state, a sample of another finger, or a failing law; in SAFE the command is zero and
+    /// the force loop's offset is dropped.
+    pub fn step(&mut self, inputs: &FingerInputs, dt_s: f64, health: &mut Health) -> FingerOutputs {
         let Some(js) = inputs.joints else {
-            return FingerOutputs::hold(None);
+            return FingerOutputs::hold(None, None);
         };
         let q = js.q_vec();
         if js.finger as usize != self.finger || !self.in_range(&q) {
             health.trip(SafeReason::OutOfRange, JOINT_STATE);
-            return FingerOutputs::hold(None);
+            return FingerOutputs::hold(None, None);
         }
         let (tip, jacobian) = self.tip_kinematics(&q);
+        let raw = tip_force(&jacobian, &js.tendon_torque_vec());
         let r = match inputs.tip_ref {
             Some(r) if r.finger as usize != self.finger => {
                 health.trip(SafeReason::OutOfRange, TIP_REF);
-                return FingerOutputs::hold(Some(tip));
+                let force = self.force.step(&raw, &Vector3::zeros(), 0.0, 0.0, dt_s);
+                return FingerOutputs::hold(Some(tip), Some(force));
             }
             Some(r) if !health.is_safe() => r,
-            _ => return FingerOutputs::hold(Some(tip)),
+            _ => {
+                let force = self.force.step(&raw, &Vector3::zeros(), 0.0, 0.0, dt_s);
+                return FingerOutputs::hold(Some(tip), Some(force));
+            }
         };
+        let normal = r.normal_vec();
+        let along = normal.dot(&(tip - r.position_vec()));
+        let force = self.force.step(&raw, &normal, r.normal_force, along, dt_s);
+        let tip_ref = r.position_vec() + normal * force.squeeze;
         let out = match self.law.step(&FingerLlcInput {
             q,
             jacobian,
             tip,
-            tip_ref: r.position_vec(),
+            tip_ref,
             tip_vel_ref: r.velocity_vec(),
         }) {
             Ok(out) => out,
             Err(e) => {
                 tracing::error!(error = %e, finger = self.finger, "finger law failed");
                 health.trip(SafeReason::Internal, handarm_runtime::NO_INPUT);
-                return FingerOutputs::hold(Some(tip));
+                return FingerOutputs::hold(Some(tip), Some(force));
             }
         };
         let (mut qdot, scale) = scale_into_limits(&out.qdot, &self.qdot_max);
@@ -182,6 +207,7 @@ impl FingerCore {
         FingerOutputs {
             vel_ref: qdot,
             tip: Some(tip),
+            force: Some(force),
             law: Some(out),
             clamped: scale < 1.0 || cuts > 0,
         }
@@ -217,7 +243,7 @@ mod tests {
     #[test]
     fn tracking_a_static_ref_converges() {
         let m = model();
-        let core = FingerCore::new(&m, I, &Config::default()).unwrap();
+        let mut core = FingerCore::new(&m, I, &Config::default()).unwrap();
         let (x0, _) = core.tip_kinematics(&q0());
         let (target, _) = core.tip_kinematics(&(q0() + FingerVector::new(0.1, 0.2, 0.15, 0.1)));
         assert!(
@@ -267,7 +293,7 @@ mod tests {
     #[test]
     fn null_space_task_moves_joints_not_the_tip() {
         let m = model();
-        let core = FingerCore::new(&m, I, &Config::default()).unwrap();
+        let mut core = FingerCore::new(&m, I, &Config::default()).unwrap();
         let q = FingerVector::new(0.3, 0.7, -0.6, 0.6); // near the limits
         let (x, j) = core.tip_kinematics(&q);
         let out = core.step(
@@ -296,7 +322,7 @@ mod tests {
     #[test]
     fn limits_scale_the_vector() {
         let m = model();
-        let core = FingerCore::new(&m, I, &Config::default()).unwrap();
+        let mut core = FingerCore::new(&m, I, &Config::default()).unwrap();
         let mut wide = m.clone();
         let c = &m.fingers[I];
         let mut lim = *c.limits();
@@ -335,7 +361,7 @@ mod tests {
     #[test]
     fn samples_of_another_finger_or_out_of_range_latch_safe() {
         let m = model();
-        let core = FingerCore::new(&m, I, &Config::default()).unwrap();
+        let mut core = FingerCore::new(&m, I, &Config::default()).unwrap();
         let (x, _) = core.tip_kinematics(&q0());
         let target = x + Vector3::new(0.0, 0.0, 0.01);
         let mut h = Health::new();
@@ -417,7 +443,7 @@ mod props {
             v in prop::collection::vec(-0.5..0.5f64, 3),
         ) {
             let m = shipped();
-            let core = FingerCore::new(m, finger, &Config::default()).unwrap();
+            let mut core = FingerCore::new(m, finger, &Config::default()).unwrap();
             let lim = *m.fingers[finger].limits();
             let q = within(&lim, &fq);
             let (x, _) = core.tip_kinematics(&q);

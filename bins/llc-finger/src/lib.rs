@@ -84,7 +84,7 @@ impl LlcTask for FingerCore {
     }
 
     fn step(
-        &self,
+        &mut self,
         joints: Option<FingerJointState>,
         tip_ref: Option<FingertipRef>,
         dt_s: f64,
@@ -99,9 +99,13 @@ impl LlcTask for FingerCore {
 
     fn state(&self, out: &FingerOutputs) -> Option<FingertipState> {
         let i = self.finger() as u32;
-        out.tip
-            .as_ref()
-            .map(|tip| FingertipState::new(Header::default(), i, tip))
+        out.tip.as_ref().map(|tip| {
+            let s = FingertipState::new(Header::default(), i, tip);
+            match &out.force {
+                Some(f) => s.with_force(&f.force, f.squeeze),
+                None => s,
+            }
+        })
     }
 
     fn clamped(&self, out: &FingerOutputs) -> bool {

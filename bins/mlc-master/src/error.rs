@@ -53,6 +53,20 @@ pub enum MlcMasterError {
         /// what is wrong
         reason: String,
     },
+    /// The hand cannot hold the task's object: a grasp point out of a finger's reach, or a
+    /// grasp force beyond what its tendons and motors can apply.
+    #[error("{file}: the hand cannot hold this object: finger {finger}: {why}")]
+    CannotHold {
+        /// the task file
+        file: PathBuf,
+        /// the finger's name
+        finger: String,
+        /// the force needed and the force available, or the reach
+        why: String,
+    },
+    /// The robot description could not be loaded.
+    #[error("robot description")]
+    Model(#[from] handarm_model::ModelError),
     /// A command-line flag out of its range.
     #[error("{flag} = {value}: must be within {range}")]
     Flag {

@@ -21,6 +21,7 @@
 //! phase logic, unit-tested in a kinematic loop), [`summary`] (the JSON).
 
 mod error;
+pub mod grasp_force;
 pub mod grasp_watch;
 pub mod sequencer;
 pub mod summary;
@@ -81,6 +82,13 @@ pub struct Cli {
     /// Run folder: `mlc-master.json` goes there.
     #[arg(long)]
     pub run_dir: PathBuf,
+    /// The robot's URDF (default: the shipped one): only for the check that the hand can
+    /// apply the task's grasp force.
+    #[arg(long)]
+    pub robot_urdf: Option<PathBuf>,
+    /// The robot's tendon and motor TOML (default: the shipped one).
+    #[arg(long)]
+    pub robot_tendons: Option<PathBuf>,
     /// Override the task file's feed-forward switch.
     #[arg(long, value_enum)]
     pub feed_forward: Option<OnOff>,
@@ -257,6 +265,10 @@ impl MlcMaster {
                         .map(|s| s.position_vec())
                         .unwrap_or_else(Vector3::zeros)
                 }),
+                forces: std::array::from_fn(|i| {
+                    tips[i].map(|s| s.force_vec()).unwrap_or_else(Vector3::zeros)
+                }),
+                squeeze: std::array::from_fn(|i| tips[i].map_or(0.0, |s| s.squeeze)),
             };
             Some(self.seq.step(t, tick.dt_s(), &input))
         } else if self.seq.started() {
@@ -306,7 +318,8 @@ impl MlcMaster {
         for (i, p) in self.tip_ref.iter_mut().enumerate() {
             p.publish_at(
                 tick,
-                FingertipRef::new(Header::default(), i as u32, &o.tip_ref[i], &o.tip_vel[i]),
+                FingertipRef::new(Header::default(), i as u32, &o.tip_ref[i], &o.tip_vel[i])
+                    .with_force(&o.tip_normal[i], o.tip_force[i]),
             )?;
         }
         self.published_goals = true;
@@ -326,6 +339,8 @@ impl MlcMaster {
                 object_est: Pose::from(&s.object_est),
                 error: s.error.into(),
                 gains: s.gains,
+                normal_force_ref: s.normal_force_ref,
+                normal_force: s.normal_force,
             },
         )?;
         Ok(())
@@ -366,8 +381,28 @@ fn check_flags(cli: &Cli) -> Result<(), MlcMasterError> {
 pub fn run(cli: &Cli) -> Result<Outcome, MlcMasterError> {
     handarm_runtime::init_tracing(cli.rt.log_format)?;
     let task = Task::load(&cli.task)?;
+    let urdf = cli
+        .robot_urdf
+        .clone()
+        .unwrap_or_else(handarm_model::shipped_urdf);
+    let tendons = cli
+        .robot_tendons
+        .clone()
+        .unwrap_or_else(handarm_model::shipped_toml);
+    let model = handarm_model::HandArm::load(&urdf, &tendons)?;
+    let plan = grasp_force::plan_grasp(&task)?;
+    let capacity = grasp_force::check_capacity(&task, &plan, &model)?;
+    for (i, c) in capacity.fingers.iter().enumerate() {
+        tracing::info!(
+            finger = i,
+            normal_force_n = plan.normal_force[i],
+            needed_n = c.needed_n,
+            available_n = c.available_n,
+            "grasp force"
+        );
+    }
     let ff = cli.feed_forward.map(|f| f == OnOff::On);
-    let seq = Sequencer::new(task, ff)?;
+    let seq = Sequencer::new(task, ff)?.with_grasp_force(plan.normal_force);
     check_flags(cli)?;
     if cli.rt.check {
         handarm_runtime::eprintln_quiet!("{PROCESS_NAME}: inputs valid");

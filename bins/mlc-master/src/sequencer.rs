@@ -5,11 +5,16 @@
 //! - approach / home: the arm alone; the palm goal p' follows a minimum-jerk pose path to the
 //!   pre-grasp pose (relative to the measured object) / to the initial palm pose; the hand
 //!   opens (fingertip refs to the open positions, palm frame).
-//! - close: p' held; fingertips 0-2 move (min-jerk, palm frame) to the contact points moved
-//!   `squeeze` inside the surface; `grasp_closed` from here on; finger 3 stays open.
+//! - close: p' held; fingertips 0-2 move (min-jerk, palm frame) to the contact points on the
+//!   surface; then the normal force refs of the grasp plan ([`crate::grasp_force`]) ramp in
+//!   along the inward normals, and llc-finger's force loop presses until its tendons say
+//!   the force is there; `grasp_closed` from here on; finger 3 stays open. Close ends when
+//!   every normal force is within `grasp.force_tol` of its ref.
 //! - manipulate / place: the grasp sigma_i is taken from the measured fingertips at the
-//!   first coordinated phase (so that the estimate (4.12)-(4.23) starts at the measured
-//!   object pose and the mutual distances (4.4) are the ones realised); the object reference
+//!   first coordinated phase, less each finger's force-loop offset along its normal (so that
+//!   the estimate (4.12)-(4.23) starts at the measured object pose, the mutual distances
+//!   (4.4) are the ones realised, and the squeeze stays the force loop's); the normal force
+//!   refs stay on, along the normals turned with the object estimate; the object reference
 //!   follows a constant-velocity path with blended ends, and [`Mlc::step`] gives p' (4.29),
 //!   (4.30) and the fingertip refs (4.31); gains change through the [`GainScheduler`].
 //! - release: p' held, `grasp_closed` = 0, fingertips back to open.
@@ -45,6 +50,22 @@ pub struct SeqInput {
     pub palm: Isometry3<f64>,
     /// fingertip contact points, palm frame, m (from llc-finger i)
     pub tips: [Vector3<f64>; 4],
+    /// fingertip forces on the object from the tendons, palm frame, N (from llc-finger i)
+    pub forces: [Vector3<f64>; 4],
+    /// each force loop's offset along its normal, m (from llc-finger i)
+    pub squeeze: [f64; 4],
+}
+
+impl SeqInput {
+    /// Palm and fingertips, no force measured.
+    pub fn kinematic(palm: Isometry3<f64>, tips: [Vector3<f64>; 4]) -> Self {
+        Self {
+            palm,
+            tips,
+            forces: [Vector3::zeros(); 4],
+            squeeze: [0.0; 4],
+        }
+    }
 }
 
 /// What the task reports on `task/state`.
@@ -66,6 +87,10 @@ pub struct StateReport {
     pub error: Vector6<f64>,
     /// (gamma_H, gamma_A), 1/s
     pub gains: [f64; 2],
+    /// normal force refs, N, per finger
+    pub normal_force_ref: [f64; 4],
+    /// normal forces the fingertips report along their normals, N
+    pub normal_force: [f64; 4],
 }
 
 /// What the sequencer commands each cycle.
@@ -79,6 +104,10 @@ pub struct SeqOutput {
     pub tip_ref: [Vector3<f64>; 4],
     /// fingertip velocity refs, palm frame, m/s
     pub tip_vel: [Vector3<f64>; 4],
+    /// inward contact normals, palm frame (zero without a force ref)
+    pub tip_normal: [Vector3<f64>; 4],
+    /// normal force refs, N
+    pub tip_force: [f64; 4],
     /// the task state
     pub state: StateReport,
 }
@@ -104,6 +133,8 @@ enum Plan {
         law: MinJerk,
         tips: [PointMove; 4],
         check_palm: bool,
+        /// the grasping fingers press their contacts once the move is done
+        press: bool,
     },
     /// the object reference along a blended constant-velocity path
     Coordinated { path: PosePath, law: BlendedRamp },
@@ -146,6 +177,13 @@ pub struct Sequencer {
     failure: Option<Failure>,
     last: Option<SeqOutput>,
     watch: GraspWatch,
+    /// the planned normal force of each grasping finger, N
+    grasp_force: [f64; GRASP_FINGERS],
+    /// the force refs and normals (palm frame) going out
+    tip_force: [f64; 4],
+    tip_normal: [Vector3<f64>; 4],
+    /// the measured normal forces of the last cycle
+    normal_force: [f64; 4],
 }
 
 impl Sequencer {
@@ -184,7 +222,24 @@ impl Sequencer {
             failure: None,
             last: None,
             watch,
+            grasp_force: [0.0; GRASP_FINGERS],
+            tip_force: [0.0; 4],
+            tip_normal: [Vector3::zeros(); 4],
+            normal_force: [0.0; 4],
         })
+    }
+
+    /// The normal force each grasping finger presses with while the grasp is closed, N
+    /// (from [`crate::grasp_force::plan_grasp`]; zero, the default, closes on position
+    /// only).
+    pub fn with_grasp_force(mut self, force: [f64; GRASP_FINGERS]) -> Self {
+        self.grasp_force = force;
+        self
+    }
+
+    /// The planned normal forces, N.
+    pub fn grasp_force(&self) -> [f64; GRASP_FINGERS] {
+        self.grasp_force
     }
 
     /// The task.
@@ -223,6 +278,8 @@ impl Sequencer {
             object_est: self.object_est,
             error: Vector6::zeros(),
             gains: [self.task.mlc.gains.gamma_h, self.task.mlc.gains.gamma_a],
+            normal_force_ref: [0.0; 4],
+            normal_force: [0.0; 4],
         }
     }
 
@@ -248,12 +305,16 @@ impl Sequencer {
             return out;
         }
         let tau = t - self.phase_t0;
+        for i in 0..4 {
+            self.normal_force[i] = self.tip_normal[i].dot(&input.forces[i]);
+        }
         let out = match self.plan {
             Some(Plan::Kinematic {
                 path,
                 law,
                 tips,
                 check_palm,
+                press,
             }) => {
                 let (s, ds) = law.at(tau);
                 let (goal, twist) = path.at(s, ds);
@@ -262,21 +323,49 @@ impl Sequencer {
                 for i in 0..4 {
                     (tip_ref[i], tip_vel[i]) = tips[i].at(tau);
                 }
+                // the grasp force ramps in once the fingertips are on the surface
+                let ramp = self.task.grasp.force_ramp;
+                let pressing = press && tau >= law.duration;
+                let r = if pressing {
+                    crate::traj::min_jerk((tau - law.duration) / ramp).0
+                } else {
+                    0.0
+                };
+                for i in 0..GRASP_FINGERS {
+                    self.tip_force[i] = if press { r * self.grasp_force[i] } else { 0.0 };
+                }
                 self.held_goal = goal;
                 self.tip_ref = tip_ref;
                 self.error = Vector6::zeros();
                 let out = self.output(goal, twist, tip_ref, tip_vel, tau);
-                // convergence
+                // convergence: a pressing fingertip is where the force loop put it
                 let end = path.end();
                 let pos_err = (input.palm.translation.vector - end.translation.vector).norm();
                 let rot_err = input.palm.rotation.angle_to(&end.rotation);
                 let tip_err = (0..4)
-                    .map(|i| (input.tips[i] - tips[i].to).norm())
+                    .map(|i| {
+                        let e = input.tips[i] - tips[i].to;
+                        if press && i < GRASP_FINGERS {
+                            // along the normal the force loop decides: the error is the rest
+                            let n = self.tip_normal[i];
+                            (e - n * n.dot(&e)).norm()
+                        } else {
+                            e.norm()
+                        }
+                    })
+                    .fold(0.0, f64::max);
+                let force_err = (0..GRASP_FINGERS)
+                    .filter(|_| press && self.grasp_force.iter().any(|f| *f > 0.0))
+                    .map(|i| {
+                        (self.normal_force[i] - self.grasp_force[i]).abs()
+                            / self.grasp_force[i].max(1e-9)
+                    })
                     .fold(0.0, f64::max);
                 let (pos_tol, rot_tol, tip_tol) = self.tolerances();
-                let done = tau >= law.duration;
+                let done = tau >= law.duration + if press { ramp } else { 0.0 };
                 let ok = done
                     && tip_err < tip_tol
+                    && force_err <= self.task.grasp.force_tol
                     && (!check_palm || (pos_err < pos_tol && rot_err < rot_tol));
                 if ok {
                     self.advance(t, input);
@@ -290,6 +379,10 @@ impl Sequencer {
                     }
                     n.insert("tip_err_max_m", tip_err);
                     n.insert("tip_tol_m", tip_tol);
+                    if press {
+                        n.insert("force_err_max", force_err);
+                        n.insert("force_tol", self.task.grasp.force_tol);
+                    }
                     n.insert("path_done", if done { 1.0 } else { 0.0 });
                     self.fail(t, "timeout", n);
                 }
@@ -316,7 +409,9 @@ impl Sequencer {
         let gains = self.scheduler.gains_at(t);
         let (s, ds) = law.at(tau);
         let (goal, goal_twist) = path.at(s, ds);
-        let tips: [Vector3<f64>; GRASP_FINGERS] = std::array::from_fn(|i| input.tips[i]);
+        // the contact points the grasp geometry knows: the fingertips less the squeeze
+        let tips: [Vector3<f64>; GRASP_FINGERS] =
+            std::array::from_fn(|i| input.tips[i] - self.tip_normal[i] * input.squeeze[i]);
         let Some(mlc) = self.mlc.as_mut() else {
             return self.freeze(t);
         };
@@ -339,6 +434,13 @@ impl Sequencer {
             }
         };
         let grasp = *mlc.grasp();
+        // the normals turn with the object estimate, seen from the palm
+        let b_in_p = input.palm.rotation.inverse() * out.object.rotation;
+        let inward = self.task.inward_normals();
+        for i in 0..GRASP_FINGERS {
+            self.tip_normal[i] = b_in_p * inward[i];
+            self.tip_force[i] = self.grasp_force[i];
+        }
         self.held_goal = mlc.palm_goal().unwrap_or(out.palm_goal);
         self.object_ref = goal;
         self.object_est = out.object;
@@ -431,11 +533,20 @@ impl Sequencer {
         tau: f64,
     ) -> SeqOutput {
         let g = self.scheduler.gains_at(self.phase_t0 + tau);
+        let active = |i: usize| self.tip_force[i] > 0.0;
         SeqOutput {
             palm_goal,
             palm_twist,
             tip_ref,
             tip_vel,
+            tip_normal: std::array::from_fn(|i| {
+                if active(i) {
+                    self.tip_normal[i]
+                } else {
+                    Vector3::zeros()
+                }
+            }),
+            tip_force: self.tip_force,
             state: StateReport {
                 phase_index: self.phase as u32,
                 phase: self.task.phases[self.phase].code(),
@@ -445,6 +556,8 @@ impl Sequencer {
                 object_est: self.object_est,
                 error: self.error,
                 gains: [g.gamma_h, g.gamma_a],
+                normal_force_ref: self.tip_force,
+                normal_force: self.normal_force,
             },
         }
     }
@@ -468,6 +581,8 @@ impl Sequencer {
                 palm_twist: Vector6::zeros(),
                 tip_ref: self.tip_ref,
                 tip_vel: [Vector3::zeros(); 4],
+                tip_normal: [Vector3::zeros(); 4],
+                tip_force: [0.0; 4],
                 state: self.waiting_state(),
             },
         };
@@ -565,6 +680,8 @@ impl Sequencer {
                 self.grasp_closed = [false; 4];
                 self.mlc = None;
                 self.object_est = self.object_ref;
+                self.tip_force = [0.0; 4];
+                self.tip_normal = [Vector3::zeros(); 4];
             }
         }
         self.plan = Some(match phase.motion() {
@@ -582,7 +699,16 @@ impl Sequencer {
                 let open = self.task.open_tips();
                 // contact targets in the palm frame, from the palm as it is now
                 let o_in_p = input.palm.inverse() * self.task.object_pose();
-                let contacts = self.task.squeezed_contacts();
+                let contacts = self.task.sigma_nominal();
+                let press = tips.contains(&TipTarget::Contact);
+                if press {
+                    let inward = self.task.inward_normals();
+                    for i in 0..GRASP_FINGERS {
+                        self.tip_normal[i] = o_in_p.rotation * inward[i];
+                    }
+                } else {
+                    self.tip_force = [0.0; 4];
+                }
                 let tips = std::array::from_fn(|i| PointMove {
                     from: self.tip_ref[i],
                     to: match tips[i] {
@@ -597,6 +723,7 @@ impl Sequencer {
                     law: MinJerk { duration },
                     tips,
                     check_palm,
+                    press,
                 }
             }
             Motion::Coordinated {
@@ -643,10 +770,13 @@ impl Sequencer {
             return;
         }
         let p_to_b = self.task.object_pose().inverse() * input.palm;
-        let sigma: [Vector3<f64>; GRASP_FINGERS] =
-            std::array::from_fn(|i| (p_to_b * Point3::from(input.tips[i])).coords);
+        // the fingertips less their force-loop offsets: the squeeze stays the force loop's
+        let sigma: [Vector3<f64>; GRASP_FINGERS] = std::array::from_fn(|i| {
+            let unsqueezed = input.tips[i] - self.tip_normal[i] * input.squeeze[i];
+            (p_to_b * Point3::from(unsqueezed)).coords
+        });
         let grasp = GraspGeometry::new(sigma)
-            .or_else(|_| GraspGeometry::new(self.task.squeezed_contacts()));
+            .or_else(|_| GraspGeometry::new(self.task.sigma_nominal()));
         // The task file's contacts are validated non-degenerate, so the fallback holds.
         if let Ok(g) = grasp
             && let Ok(mut mlc) = Mlc::new(g, self.task.mlc)

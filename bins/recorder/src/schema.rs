@@ -166,7 +166,7 @@ mod tests {
     #[test]
     fn schema_follows_the_payload() {
         let s = payload_schema(MsgType::FingertipRef);
-        assert_eq!(s["title"], "handarm.FingertipRef.v1");
+        assert_eq!(s["title"], "handarm.FingertipRef.v2");
         let p = &s["properties"];
         assert_eq!(p["header"]["properties"]["seq"]["type"], "integer");
         assert_eq!(p["finger"]["type"], "integer");

@@ -189,6 +189,7 @@ where
     let config = Config::load_or_default(cli.config.as_deref())?;
     let model = HandArm::load(&cli.robot_urdf, &cli.robot_tendons)?;
     let mut core = FingerVllc::from_model(&model, finger, &config)?;
+    let tendons = model.tendons[finger].clone();
     let s = &config.safety;
 
     let mut process = Process::new(&process_name(finger), &cli.rt)?;
@@ -218,7 +219,11 @@ where
         let out = run_cycle(&mut hw, &mut core, tick, q_dot_ref.as_ref(), health)
             .map_err(|e| to_runtime(e, tick.k))?;
         if let Some((q, q_dot)) = out.joints {
-            let s = FingerJointState::new(Header::default(), finger as u32, &q, &q_dot);
+            let mut s = FingerJointState::new(Header::default(), finger as u32, &q, &q_dot);
+            if let Some(law) = &out.law {
+                // (4.63): what the tensions put on the joints, for the fingertip force
+                s = s.with_tendon_torque(&tendons.joint_torque(&law.tension));
+            }
             joint_pub.publish_at(tick, s)?;
         }
         if let Some(law) = out.law {

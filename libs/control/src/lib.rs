@@ -24,6 +24,7 @@
 pub mod dynamic;
 pub mod error;
 pub mod errors;
+pub mod force;
 pub mod frames;
 pub mod llc;
 pub mod mlc;

@@ -95,9 +95,9 @@ pub trait LlcTask {
 
     /// One cycle of the law with period `dt_s` on the inputs the guards let through
     /// (`None`: missing, stale or invalid this cycle); latches SAFE in `health` on its own
-    /// faults.
+    /// faults. A law with state between cycles (llc-finger's force loop) keeps it in `self`.
     fn step(
-        &self,
+        &mut self,
         joints: Option<Self::JointState>,
         goal: Option<Self::Goal>,
         dt_s: f64,
@@ -614,7 +614,7 @@ mod tests {
             }
         }
 
-        fn step(&self, _: Option<ArmJointState>, _: Option<PalmGoal>, _: f64, _: &mut Health) {}
+        fn step(&mut self, _: Option<ArmJointState>, _: Option<PalmGoal>, _: f64, _: &mut Health) {}
 
         fn command(&self, _: &()) -> ArmJointVelRef {
             ArmJointVelRef::default()

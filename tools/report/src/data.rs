@@ -23,7 +23,7 @@ pub struct PoseSample {
     pub orientation: [f64; 4],
 }
 
-/// `/task/state` (handarm.TaskState.v1), the fields the report uses.
+/// `/task/state` (handarm.TaskState.v2), the fields the report uses.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 pub struct TaskSample {
     /// Index of the running phase in the task file, from 0.
@@ -57,11 +57,18 @@ pub struct TruthSample {
     pub slip_count: [u32; FINGERS],
 }
 
-/// `/finger/<i>/tip_state` (handarm.FingertipState.v1).
+/// `/finger/<i>/tip_state` (handarm.FingertipState.v2).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 pub struct TipSample {
     /// Contact-point position, m, palm frame.
     pub position: [f64; 3],
+}
+
+/// `/arm/palm_state` (handarm.PalmState.v1), the fields the report uses.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+pub struct PalmSample {
+    /// Palm pose (frame p) in frame 0, from the arm's measured joints.
+    pub pose: PoseSample,
 }
 
 /// `/arm/joint_vel_ref` (handarm.ArmJointVelRef.v1).
@@ -185,6 +192,8 @@ pub struct Run {
     pub truth: Series<TruthSample>,
     /// `/finger/<i>/tip_state`, i = 0..3.
     pub tips: [Series<TipSample>; FINGERS],
+    /// `/arm/palm_state`.
+    pub palm: Series<PalmSample>,
     /// `/arm/joint_vel_ref`.
     pub arm_vel_ref: Series<ArmVelRefSample>,
     /// `/finger/<i>/joint_vel_ref`.
@@ -208,6 +217,7 @@ enum Route {
     Task,
     Truth,
     Tip(usize),
+    Palm,
     ArmVelRef,
     FingerVelRef(usize),
     Tendon(usize),
@@ -219,6 +229,7 @@ fn route(topic: &str) -> Route {
     match topic {
         "/task/state" => return Route::Task,
         "/sim/truth" => return Route::Truth,
+        "/arm/palm_state" => return Route::Palm,
         "/arm/joint_vel_ref" => return Route::ArmVelRef,
         _ => {}
     }
@@ -367,6 +378,7 @@ pub fn decode(path: &Path, bytes: &[u8]) -> Result<Run, ReportError> {
             Route::Task => push!(run.task),
             Route::Truth => push!(run.truth),
             Route::Tip(i) => push!(run.tips[*i]),
+            Route::Palm => push!(run.palm),
             Route::ArmVelRef => push!(run.arm_vel_ref),
             Route::FingerVelRef(i) => push!(run.finger_vel_ref[*i]),
             Route::Tendon(i) => push!(run.tendons[*i]),
@@ -424,6 +436,7 @@ pub fn decode(path: &Path, bytes: &[u8]) -> Result<Run, ReportError> {
             Route::Task => run.task.t = t,
             Route::Truth => run.truth.t = t,
             Route::Tip(i) => run.tips[i].t = t,
+            Route::Palm => run.palm.t = t,
             Route::ArmVelRef => run.arm_vel_ref.t = t,
             Route::FingerVelRef(i) => run.finger_vel_ref[i].t = t,
             Route::Tendon(i) => run.tendons[i].t = t,
@@ -457,6 +470,7 @@ fn sort_all(run: &mut Run) {
     }
     sort(&mut run.task);
     sort(&mut run.truth);
+    sort(&mut run.palm);
     sort(&mut run.arm_vel_ref);
     for i in 0..FINGERS {
         sort(&mut run.tips[i]);
@@ -476,6 +490,7 @@ mod tests {
     fn topics_route_to_their_series() {
         assert_eq!(route("/task/state"), Route::Task);
         assert_eq!(route("/finger/2/tip_state"), Route::Tip(2));
+        assert_eq!(route("/arm/palm_state"), Route::Palm);
         assert_eq!(route("/finger/3/tendon_state"), Route::Tendon(3));
         assert_eq!(route("/finger/1/joint_vel_ref"), Route::FingerVelRef(1));
         assert_eq!(route("/finger/4/tip_state"), Route::CountOnly);

@@ -58,8 +58,24 @@ impl std::fmt::Display for Range {
 /// The plausibility bounds of a task file, for a tabletop task of this arm and hand.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Bounds {
-    /// box edge: what three fingertips a few centimetres long can span
+    /// box edge, cylinder radius or height, sphere radius: what three fingertips a few
+    /// centimetres long can span
     pub object_size: Range,
+    /// the object's mass: what a hand of this size could lift at all
+    pub object_mass: Range,
+    /// the assumed friction coefficient (rubber on plastic is about 1; above 2 is no
+    /// physical assumption)
+    pub mu: Range,
+    /// gamma of (2.105)
+    pub safety: Range,
+    /// the least normal force of a grasping finger
+    pub min_force: Range,
+    /// the time to ramp the grasp force in
+    pub force_ramp: Range,
+    /// the close phase's force tolerance (a fraction)
+    pub force_tol: Range,
+    /// the open hand's clearance from the contacts
+    pub open_clearance: Range,
     /// support block edge
     pub support_size: Range,
     /// distance of an object or support centre from the origin of frame 0 (the PUMA 260
@@ -94,6 +110,13 @@ pub struct Bounds {
 /// The bounds every task file is checked against.
 pub const BOUNDS: Bounds = Bounds {
     object_size: Range::closed(0.005, 0.5, "m"),
+    object_mass: Range::above(0.0, 5.0, "kg"),
+    mu: Range::above(0.0, 2.0, ""),
+    safety: Range::above(1.0, 10.0, ""),
+    min_force: Range::closed(0.0, 20.0, "N"),
+    force_ramp: Range::above(0.0, 10.0, "s"),
+    force_tol: Range::above(0.0, 0.5, ""),
+    open_clearance: Range::closed(0.0, 0.1, "m"),
     support_size: Range::closed(0.005, 2.0, "m"),
     reach: Range::closed(0.0, 2.0, "m"),
     hand: Range::closed(0.0, 0.5, "m"),
@@ -135,9 +158,22 @@ impl Task {
     pub(super) fn check_bounds(&self) -> Result<(), MlcMasterError> {
         let top = "top level";
         let norm = |a: &[f64; 3]| a.iter().map(|x| x * x).sum::<f64>().sqrt();
-        for s in self.object.size {
-            self.within(top, "object.size", s, BOUNDS.object_size)?;
+        for (field, v) in self.shape.dimensions() {
+            self.within(top, field, v, BOUNDS.object_size)?;
         }
+        self.within(top, "object.mass", self.object.mass, BOUNDS.object_mass)?;
+        let g = &self.grasp;
+        self.within(top, "grasp.mu", g.mu, BOUNDS.mu)?;
+        self.within(top, "grasp.safety", g.safety, BOUNDS.safety)?;
+        self.within(top, "grasp.min_force", g.min_force, BOUNDS.min_force)?;
+        self.within(top, "grasp.force_ramp", g.force_ramp, BOUNDS.force_ramp)?;
+        self.within(top, "grasp.force_tol", g.force_tol, BOUNDS.force_tol)?;
+        self.within(
+            top,
+            "hand.open_clearance",
+            self.hand.open_clearance,
+            BOUNDS.open_clearance,
+        )?;
         self.within(
             top,
             "object.position",
@@ -153,9 +189,7 @@ impl Task {
             norm(&self.support.position),
             BOUNDS.reach,
         )?;
-        for p in &self.hand.open {
-            self.within(top, "hand.open", norm(p), BOUNDS.hand)?;
-        }
+        self.within(top, "hand.rest", norm(&self.hand.rest), BOUNDS.hand)?;
         let palm = &self.hand.palm_in_object.position;
         self.within(top, "hand.palm_in_object.position", norm(palm), BOUNDS.hand)?;
         for (i, p) in self.phases.iter().enumerate() {

@@ -29,9 +29,11 @@ use crate::MlcMasterError;
 use crate::grasp_watch::GraspWatchConfig;
 
 mod bounds;
+mod object;
 mod phase;
 
 pub use bounds::{BOUNDS, Bounds, Range};
+pub use object::{GraspPoint, Shape, ShapeKind, Side};
 use phase::PhaseOrder;
 pub use phase::{
     ApproachSpec, GraspChange, HandMoveSpec, HomeSpec, ManipulateSpec, Motion, ObjectTarget,
@@ -63,7 +65,8 @@ impl PoseSpec {
     }
 }
 
-/// The object "in a previously measured position" (Section 5.2): a box.
+/// The object "in a previously measured position" (Section 5.2): its pose, shape, size and
+/// mass as the controller knows them (a prior, not the plant's truth).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObjectSpec {
@@ -72,8 +75,17 @@ pub struct ObjectSpec {
     /// measured orientation, roll-pitch-yaw, rad
     #[serde(default)]
     pub rpy: [f64; 3],
-    /// edge lengths, m
-    pub size: [f64; 3],
+    /// `"box"` (default), `"cylinder"` (axis = object z) or `"sphere"`
+    #[serde(default)]
+    pub shape: ShapeKind,
+    /// edge lengths of a box, m
+    pub size: Option<[f64; 3]>,
+    /// radius of a cylinder or a sphere, m
+    pub radius: Option<f64>,
+    /// height of a cylinder, m
+    pub height: Option<f64>,
+    /// mass, kg: what the grasp force is planned for
+    pub mass: f64,
 }
 
 /// The support block the object is placed on.
@@ -89,19 +101,68 @@ pub struct SupportSpec {
     pub size: [f64; 3],
 }
 
-/// The hand: open posture, pre-grasp palm pose, contact points and squeeze.
+/// A contact point: on a named side of the object ([`GraspPoint`]), or given as a point
+/// of the object frame that lies on the surface.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum ContactSpec {
+    /// `{ side = "+x", at = [y, z] }`
+    Named(GraspPoint),
+    /// `[x, y, z]`, object frame, m, on the surface
+    Point([f64; 3]),
+}
+
+/// The hand: pre-grasp palm pose, contact points, open posture.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HandSpec {
-    /// open fingertip positions, palm frame, m, fingers 0-3
-    pub open: [[f64; 3]; 4],
     /// pre-grasp pose of the palm relative to the object frame b
     pub palm_in_object: PoseSpec,
-    /// contact points sigma_i on the box surface, object frame, m, fingers 0-2
-    pub contacts: [[f64; 3]; GRASP_FINGERS],
-    /// how far inside the surface each contact point is commanded (along the inward face
-    /// normal), m: the grasp force k * squeeze of the plant's spring-damper contact (2.108)
-    pub squeeze: [f64; GRASP_FINGERS],
+    /// where fingers 0-2 touch the object (object frame)
+    pub contacts: [ContactSpec; GRASP_FINGERS],
+    /// the open hand holds fingers 0-2 this far out from their contacts along the surface
+    /// normals, m
+    #[serde(default = "default_open_clearance")]
+    pub open_clearance: f64,
+    /// the fingertip of the finger that does not grasp (3, the ring finger), palm frame, m
+    pub rest: [f64; 3],
+}
+
+fn default_open_clearance() -> f64 {
+    0.02
+}
+
+/// The grasp force: what the controller assumes of the contact and how much margin it
+/// keeps ((2.96)-(2.107), [`crate::grasp_force`]).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GraspSpec {
+    /// the friction coefficient the controller assumes (at most the true one)
+    pub mu: f64,
+    /// gamma of (2.105), > 1: every contact force stays `(gamma - 1) g(F_m)` inside its
+    /// friction cone
+    pub safety: f64,
+    /// the least normal force of a grasping finger, N (a light object is still held)
+    #[serde(default = "default_min_force")]
+    pub min_force: f64,
+    /// time to ramp the normal force in once the fingertips are on the surface, s
+    #[serde(default = "default_force_ramp")]
+    pub force_ramp: f64,
+    /// the close phase ends when every normal force is within this fraction of its ref
+    #[serde(default = "default_force_tol")]
+    pub force_tol: f64,
+}
+
+fn default_min_force() -> f64 {
+    0.3
+}
+
+fn default_force_ramp() -> f64 {
+    1.0
+}
+
+fn default_force_tol() -> f64 {
+    0.05
 }
 
 /// New gains for a coordinated phase.
@@ -129,6 +190,7 @@ struct RawTask {
     object: ObjectSpec,
     support: SupportSpec,
     hand: HandSpec,
+    grasp: GraspSpec,
     #[serde(default)]
     mlc: MlcConfig,
     phase: Vec<toml::Table>,
@@ -151,6 +213,10 @@ pub struct Task {
     pub support: SupportSpec,
     /// the hand
     pub hand: HandSpec,
+    /// the grasp force's assumptions and margins
+    pub grasp: GraspSpec,
+    /// the object's shape (from `object`)
+    pub shape: Shape,
     /// MLC gains, feed-forward, pose method
     pub mlc: MlcConfig,
     /// the phases, in order
@@ -198,11 +264,14 @@ impl Task {
             let phase = Phase::parse(&kind, table, file, index, &label)?;
             phases.push(phase);
         }
+        let shape = object_shape(&raw.object, file)?;
         let task = Task {
             file: file.to_owned(),
             object: raw.object,
             support: raw.support,
             hand: raw.hand,
+            grasp: raw.grasp,
+            shape,
             mlc: raw.mlc,
             phases,
             grasp_watch: raw.grasp_watch,
@@ -235,8 +304,8 @@ impl Task {
         if !finite(&self.object.position) || !finite(&self.object.rpy) {
             return Err(self.invalid(top, "object.position", "must be finite"));
         }
-        if !self.object.size.iter().all(|s| s.is_finite() && *s > 0.0) {
-            return Err(self.invalid(top, "object.size", "edges must be finite and > 0"));
+        if !(self.object.mass.is_finite() && self.object.mass > 0.0) {
+            return Err(self.invalid(top, "object.mass", "must be finite and > 0"));
         }
         if !finite(&self.support.position)
             || !self.support.yaw.is_finite()
@@ -244,23 +313,14 @@ impl Task {
         {
             return Err(self.invalid(top, "support", "position, yaw finite; size > 0"));
         }
-        if !self.hand.open.iter().all(|p| finite(p)) {
-            return Err(self.invalid(top, "hand.open", "must be finite"));
+        if !finite(&self.hand.rest) {
+            return Err(self.invalid(top, "hand.rest", "must be finite"));
         }
         if !finite(&self.hand.palm_in_object.position) || !finite(&self.hand.palm_in_object.rpy) {
             return Err(self.invalid(top, "hand.palm_in_object", "must be finite"));
         }
-        for (i, s) in self.hand.squeeze.iter().enumerate() {
-            if !(s.is_finite() && (0.0..0.01).contains(s)) {
-                return Err(self.invalid(
-                    top,
-                    "hand.squeeze",
-                    format!("finger {i}: {s} m not in [0, 0.01)"),
-                ));
-            }
-        }
         for i in 0..GRASP_FINGERS {
-            if let Err(why) = self.face_normal(i) {
+            if let Err(why) = self.contact(i) {
                 return Err(self.invalid(top, "hand.contacts", format!("finger {i}: {why}")));
             }
         }
@@ -325,42 +385,36 @@ impl Task {
         }
     }
 
-    /// Outward normal (object frame) of the box face contact `i` lies on.
-    pub fn face_normal(&self, i: usize) -> Result<Vector3<f64>, String> {
-        let c = Vector3::from(self.hand.contacts[i]);
-        let h = Vector3::from(self.object.size) * 0.5;
-        if !c.iter().all(|x| x.is_finite()) {
-            return Err("not finite".into());
-        }
-        let mut best = 0;
-        for a in 1..3 {
-            if c[a].abs() / h[a] > c[best].abs() / h[best] {
-                best = a;
+    /// Contact point `i` on the object's surface and the outward unit normal there, object
+    /// frame.
+    pub fn contact(&self, i: usize) -> Result<(Vector3<f64>, Vector3<f64>), String> {
+        match self.hand.contacts[i] {
+            ContactSpec::Named(p) => self.shape.surface_point(&p).ok_or_else(|| {
+                format!(
+                    "the line through {:?} from side {:?} misses the {:?}",
+                    p.at, p.side, self.object.shape
+                )
+            }),
+            ContactSpec::Point(c) => {
+                let c = Vector3::from(c);
+                if !c.iter().all(|x| x.is_finite()) {
+                    return Err("not finite".into());
+                }
+                self.shape
+                    .surface_at(&c)
+                    .ok_or_else(|| format!("{c:?} is not on the surface of the {:?}", self.shape))
             }
         }
-        if (c[best].abs() - h[best]).abs() > 1e-4 {
-            return Err(format!(
-                "{c:?} is not on the box surface (half sizes {:?})",
-                [h.x, h.y, h.z]
-            ));
-        }
-        let mut n = Vector3::zeros();
-        n[best] = c[best].signum();
-        Ok(n)
     }
 
     /// The contact points sigma_i on the surface, object frame.
     pub fn sigma_nominal(&self) -> [Vector3<f64>; GRASP_FINGERS] {
-        std::array::from_fn(|i| Vector3::from(self.hand.contacts[i]))
+        std::array::from_fn(|i| self.contact(i).map(|c| c.0).unwrap_or_else(|_| Vector3::zeros()))
     }
 
-    /// The commanded contact points: sigma_i moved `squeeze_i` inside along the face
-    /// normal, object frame.
-    pub fn squeezed_contacts(&self) -> [Vector3<f64>; GRASP_FINGERS] {
-        std::array::from_fn(|i| {
-            let n = self.face_normal(i).unwrap_or_else(|_| Vector3::zeros());
-            Vector3::from(self.hand.contacts[i]) - n * self.hand.squeeze[i]
-        })
+    /// The inward unit normals at the contact points, object frame.
+    pub fn inward_normals(&self) -> [Vector3<f64>; GRASP_FINGERS] {
+        std::array::from_fn(|i| self.contact(i).map(|c| -c.1).unwrap_or_else(|_| Vector3::zeros()))
     }
 
     /// The measured object pose, frame 0.
@@ -381,15 +435,79 @@ impl Task {
     /// support's yaw), `above` m higher, frame 0.
     pub fn support_target(&self, above: f64) -> Isometry3<f64> {
         let s = &self.support;
-        let z = s.position[2] + 0.5 * s.size[2] + 0.5 * self.object.size[2] + above;
+        let z = s.position[2] + 0.5 * s.size[2] + self.shape.half_height() + above;
         let rot = UnitQuaternion::from_euler_angles(0.0, 0.0, s.yaw) * self.object_pose().rotation;
         Isometry3::from_parts(Translation3::new(s.position[0], s.position[1], z), rot)
     }
 
-    /// Open fingertip positions, palm frame.
+    /// Open fingertip positions, palm frame: fingers 0-2 `open_clearance` out from their
+    /// contacts along the normals, with the palm at its pre-grasp pose; finger 3 at `rest`.
     pub fn open_tips(&self) -> [Vector3<f64>; 4] {
-        std::array::from_fn(|i| Vector3::from(self.hand.open[i]))
+        let b_to_p = self.hand.palm_in_object.isometry().inverse();
+        std::array::from_fn(|i| {
+            if i < GRASP_FINGERS {
+                let (c, n) = self.contact(i).unwrap_or((Vector3::zeros(), Vector3::zeros()));
+                (b_to_p * nalgebra::Point3::from(c + n * self.hand.open_clearance)).coords
+            } else {
+                Vector3::from(self.hand.rest)
+            }
+        })
     }
+}
+
+/// The shape of `o`, refusing a size field that does not belong to it or a missing one.
+fn object_shape(o: &ObjectSpec, file: &Path) -> Result<Shape, MlcMasterError> {
+    let bad = |field: &'static str, reason: String| MlcMasterError::Invalid {
+        file: file.to_owned(),
+        context: "top level".into(),
+        field,
+        reason,
+    };
+    let positive = |field: &'static str, v: Option<f64>| match v {
+        Some(x) if x.is_finite() && x > 0.0 => Ok(x),
+        Some(x) => Err(bad(field, format!("{x} must be finite and > 0 m"))),
+        None => Err(bad(field, format!("missing: a {:?} needs it", o.shape))),
+    };
+    let absent = |field: &'static str, present: bool| {
+        if present {
+            Err(bad(
+                field,
+                format!(
+                    "does not belong to a {:?} (box: size; cylinder: radius, height; sphere: radius)",
+                    o.shape
+                ),
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    Ok(match o.shape {
+        ShapeKind::Box => {
+            absent("object.radius", o.radius.is_some())?;
+            absent("object.height", o.height.is_some())?;
+            let size = o.size.ok_or_else(|| bad("object.size", "missing: a box needs it".into()))?;
+            for x in size {
+                positive("object.size", Some(x))?;
+            }
+            Shape::Box {
+                half: Vector3::from(size) * 0.5,
+            }
+        }
+        ShapeKind::Cylinder => {
+            absent("object.size", o.size.is_some())?;
+            Shape::Cylinder {
+                radius: positive("object.radius", o.radius)?,
+                half_height: 0.5 * positive("object.height", o.height)?,
+            }
+        }
+        ShapeKind::Sphere => {
+            absent("object.size", o.size.is_some())?;
+            absent("object.height", o.height.is_some())?;
+            Shape::Sphere {
+                radius: positive("object.radius", o.radius)?,
+            }
+        }
+    })
 }
 
 pub(super) fn parse<T: DeserializeOwned>(

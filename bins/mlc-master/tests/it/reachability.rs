@@ -34,7 +34,7 @@ fn every_fingertip_target_is_reachable_with_margin() {
     let ha = HandArm::load_shipped().unwrap();
     let t = thesis_task();
     let object_in_palm = t.hand.palm_in_object.isometry().inverse();
-    let contacts = t.squeezed_contacts();
+    let contacts = t.sigma_nominal();
     let mut targets: Vec<(usize, Vector3<f64>, &str)> =
         (0..4).map(|i| (i, t.open_tips()[i], "open")).collect();
     for (i, c) in contacts.iter().enumerate() {

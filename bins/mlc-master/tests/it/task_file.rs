@@ -18,7 +18,12 @@ fn shipped_task_agrees_with_the_scene() {
         &scene_floats(&["object", "position"])
     ));
     assert!(close(&t.object.rpy, &scene_floats(&["object", "rpy"])));
-    assert!(close(&t.object.size, &scene_floats(&["object", "size"])));
+    assert!(close(
+        &t.object.size.expect("a box"),
+        &scene_floats(&["object", "size"])
+    ));
+    // the task's mass prior is the scene's mass
+    assert!(close(&[t.object.mass], &scene_floats(&["object", "mass"])));
     assert!(close(
         &t.support.position,
         &scene_floats(&["support", "position"])
@@ -28,30 +33,24 @@ fn shipped_task_agrees_with_the_scene() {
     // the place target rests on the support top
     let top = t.support.position[2] + t.support.size[2] / 2.0;
     let target = t.support_target(0.0);
-    assert!((target.translation.z - (top + t.object.size[2] / 2.0)).abs() < 1e-12);
-    // the squeeze holds the box: normal forces from the plant's contact stiffness, in
-    // equilibrium where the box stands, friction against the weight with margin 1.5
-    let k = scene_floats(&["contact", "fingertip_stiffness"])[0];
+    let size = t.object.size.expect("a box");
+    assert!((target.translation.z - (top + size[2] / 2.0)).abs() < 1e-12);
+    // the planned grasp force holds the box with the task's margin, at the assumed mu,
+    // which is at most the scene's (the controller does not assume more friction than
+    // there is)
     let mass = scene_floats(&["object", "mass"])[0];
     let mu = scene_floats(&["object", "mu"])[0];
     let g = scene_floats(&["sim", "gravity"])[2].abs();
-    let [st, si, sm] = t.hand.squeeze;
-    assert!(
-        (st - (si + sm)).abs() < 1e-12,
-        "thumb squeeze balances index + middle"
-    );
-    let normal = k * (st + si + sm);
-    assert!(
-        mu * normal > 1.5 * mass * g,
-        "mu N = {} vs weight {}",
-        mu * normal,
-        mass * g
-    );
+    assert!(t.grasp.mu <= mu, "assumed mu {} > the scene's {mu}", t.grasp.mu);
+    let plan = handarm_mlc_master::grasp_force::plan_grasp(&t).unwrap();
+    let [nt, ni, nm] = plan.normal_force;
+    assert!((nt - (ni + nm)).abs() < 1e-9, "thumb balances index + middle");
+    assert!(t.grasp.mu * (nt + ni + nm) > t.grasp.safety * mass * g);
     // the weakest contact (index or middle) carries a third of the weight inside its cone
-    assert!(mu * k * si > 1.2 * mass * g / 3.0);
-    // the contact engages before the squeeze point: at touch (capture 0) or within the
-    // capture distance outside the surface, never after the point is inside (a capture
-    // gap made the spring pull the fingertip in, counted as slips)
+    assert!(t.grasp.mu * ni > mass * g / 3.0);
+    // the contact engages at touch (capture 0) or within the capture distance outside the
+    // surface, never after the point is inside (a capture gap made the spring pull the
+    // fingertip in, counted as slips)
     let capture = scene_floats(&["contact", "capture_distance"])[0];
     assert!(capture >= 0.0, "capture distance {capture} m");
 }

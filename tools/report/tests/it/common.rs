@@ -253,7 +253,7 @@ pub(crate) fn write_fixture(path: &Path, opts: Options) {
             for i in 0..4 {
                 w.put(
                     &format!("/finger/{i}/tip_state"),
-                    "handarm.FingertipState.v1",
+                    "handarm.FingertipState.v2",
                     ns,
                     json!({ "finger": i, "position": tip(i, t) }),
                 );
@@ -275,7 +275,7 @@ pub(crate) fn write_fixture(path: &Path, opts: Options) {
             };
             w.put(
                 task_topic,
-                "handarm.TaskState.v1",
+                "handarm.TaskState.v2",
                 ns,
                 json!({
                     "phase_index": index,
@@ -432,4 +432,210 @@ pub(crate) fn write_other_mcap(path: &Path) {
         .unwrap();
     }
     w.finish().unwrap();
+}
+
+/// Phases of the motion fixture: (index, kind, name, start), s; the run ends at
+/// [`MOTION_END_S`].
+pub(crate) const MOTION_PHASES: [(u32, u32, &str, f64); 5] = [
+    (0, 1, "approach", 0.0),
+    (1, 2, "close", 1.0),
+    (2, 3, "lift", 2.0),
+    (3, 3, "rotate", 5.0),
+    (4, 7, "done", 8.0),
+];
+/// End of the motion fixture, s.
+pub(crate) const MOTION_END_S: f64 = 8.5;
+/// (gamma_H, gamma_A) of lift and rotate, 1/s: the hand's gain shares 1/8 and 1/4.
+pub(crate) const MOTION_GAINS: [[f64; 2]; 2] = [[0.5, 3.5], [1.0, 3.0]];
+/// Lift speed, m/s (straight up) and rotate speed, rad/s (about the vertical through the
+/// object's centre), each over 3 s with 0.5 s blends: 5 cm and 0.5 rad.
+pub(crate) const LIFT_SPEED: f64 = 0.02;
+pub(crate) const ROTATE_SPEED: f64 = 0.2;
+pub(crate) const BLEND_S: f64 = 0.5;
+
+/// What the motion fixture's controllers do.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Motion {
+    /// feed-forward on: the MLC error stays zero; off: it is the thesis' ramp error
+    /// -q_a_dot / (gamma_A + gamma_H) at every instant
+    pub(crate) feed_forward: bool,
+    /// the fraction of the object's motion done in the hand, in lift and rotate
+    pub(crate) hand: [f64; 2],
+    /// the `/arm/palm_state` channel
+    pub(crate) palm_state: bool,
+}
+
+/// The blended ramp's path speed fraction at `tau` s into a 3 s segment (C1 smoothstep
+/// over the blends).
+fn ramp_speed(tau: f64) -> f64 {
+    let smooth = |u: f64| {
+        let u = u.clamp(0.0, 1.0);
+        u * u * (3.0 - 2.0 * u)
+    };
+    if !(0.0..=3.0).contains(&tau) {
+        0.0
+    } else {
+        smooth(tau / BLEND_S).min(smooth((3.0 - tau) / BLEND_S))
+    }
+}
+
+fn rot_z(a: f64) -> nalgebra::UnitQuaternion<f64> {
+    nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), a)
+}
+
+fn pose_json(x: &nalgebra::Vector3<f64>, q: &nalgebra::UnitQuaternion<f64>) -> Value {
+    let c = q.quaternion().coords;
+    json!({ "position": [x.x, x.y, x.z], "orientation": [c.x, c.y, c.z, c.w] })
+}
+
+/// A recording of a lift and a rotate with known ramp errors and a known in-hand share:
+/// `/task/state` (100 Hz), `/sim/truth` (1 kHz), `/arm/palm_state` (500 Hz), a summary with
+/// the segments' feed-forward.
+pub(crate) fn write_motion_fixture(path: &Path, m: Motion) {
+    use nalgebra::Vector3;
+    let file = std::fs::File::create(path).unwrap();
+    let w = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .create(BufWriter::new(file))
+        .unwrap();
+    let mut w = W {
+        w,
+        channels: BTreeMap::new(),
+        seqs: BTreeMap::new(),
+    };
+    // the palm down above the object, off-centre
+    let r_p_start = nalgebra::UnitQuaternion::from_euler_angles(
+        std::f64::consts::PI,
+        0.0,
+        std::f64::consts::FRAC_PI_2,
+    );
+    let x_p_start = Vector3::new(0.43, 0.115, 0.015);
+    let x_ref_start = Vector3::new(0.394, 0.127, -0.05);
+    let (mut x_ref, mut yaw_ref) = (x_ref_start, 0.0f64);
+    // the palm and the object at the previous tick, and at the start of the phase
+    let mut prev = (x_p_start, 0.0f64, x_ref_start, 0.0f64);
+    let mut start_of = (0usize, prev);
+    let ticks = (MOTION_END_S * 1000.0) as u64;
+    for k in 0..=ticks {
+        let ns = k * 1_000_000;
+        let t = k as f64 * 1e-3;
+        let n = MOTION_PHASES
+            .iter()
+            .rposition(|p| t + 1e-9 >= p.3)
+            .unwrap_or(0);
+        let (index, kind, _, start) = MOTION_PHASES[n];
+        // the reference twist and the MLC error: lift is phase 2, rotate phase 3
+        let seg = match n {
+            2 => Some(0),
+            3 => Some(1),
+            _ => None,
+        };
+        let (v, wz) = match seg {
+            Some(0) => (LIFT_SPEED * ramp_speed(t - start), 0.0),
+            Some(_) => (0.0, ROTATE_SPEED * ramp_speed(t - start)),
+            None => (0.0, 0.0),
+        };
+        let gains = MOTION_GAINS[seg.unwrap_or(0)];
+        let gamma = gains[0] + gains[1];
+        let lag = if m.feed_forward { 0.0 } else { 1.0 / gamma };
+        let (d, rho) = (Vector3::new(0.0, 0.0, -v * lag), -wz * lag);
+        let x_b = x_ref + d;
+        let yaw_b = yaw_ref + rho;
+        let r_b = rot_z(yaw_b);
+        // the palm: 1 - h of the object's motion since the phase start, about its centre
+        if start_of.0 != n {
+            start_of = (n, prev);
+        }
+        let h = seg.map_or(0.0, |s| m.hand[s]);
+        let (x_p0, yaw_p0, x_b0, yaw_b0) = start_of.1;
+        let (x_p, yaw_p) = palm_pose(x_p0, yaw_p0, x_b0, yaw_b0, x_b, yaw_b, h);
+        prev = (x_p, yaw_p, x_b, yaw_b);
+        let r_p = rot_z(yaw_p) * r_p_start;
+
+        w.put(
+            "/sim/truth",
+            "handarm.SimTruth.v1",
+            ns,
+            json!({
+                "object_pose": pose_json(&x_b, &r_b),
+                "object_twist": { "linear": [0.0, 0.0, v], "angular": [0.0, 0.0, wz] },
+                "contact_force": [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]],
+                "friction_margin": [0.3, 0.3, 0.3, 0.0],
+                "contact_active": [1, 1, 1, 0],
+                "slip_count": [0, 0, 0, 0],
+            }),
+        );
+        if k % 2 == 0 && m.palm_state {
+            w.put(
+                "/arm/palm_state",
+                "handarm.PalmState.v1",
+                ns,
+                json!({ "pose": pose_json(&x_p, &r_p), "twist": { "linear": [0.0, 0.0, 0.0], "angular": [0.0, 0.0, 0.0] } }),
+            );
+        }
+        if k % 10 == 0 && k > 0 {
+            w.put(
+                "/task/state",
+                "handarm.TaskState.v2",
+                ns,
+                json!({
+                    "phase_index": index,
+                    "phase_kind": kind,
+                    "grasp_closed": [u32::from(n >= 2), u32::from(n >= 2), u32::from(n >= 2), 0],
+                    "phase_time": t - start,
+                    "object_ref": pose_json(&x_ref, &rot_z(yaw_ref)),
+                    "object_est": pose_json(&x_b, &r_b),
+                    "error": [d.x, d.y, d.z, 0.0, 0.0, rho],
+                    "gains": gains,
+                    "normal_force_ref": [0.0, 0.0, 0.0, 0.0],
+                    "normal_force": [0.0, 0.0, 0.0, 0.0],
+                }),
+            );
+        }
+        x_ref.z += v * 1e-3;
+        yaw_ref += wz * 1e-3;
+    }
+    let phases: Vec<Value> = MOTION_PHASES[..4]
+        .iter()
+        .enumerate()
+        .map(|(n, (_, _, name, start))| {
+            json!({ "name": name, "kind": "x", "start_s": start, "end_s": MOTION_PHASES[n + 1].3, "converged": true })
+        })
+        .collect();
+    let segments: Vec<Value> = ["lift", "rotate"]
+        .iter()
+        .map(|p| json!({ "phase": p, "feed_forward": m.feed_forward }))
+        .collect();
+    let summary = json!({
+        "clock": "lockstep", "outcome": "completed",
+        "task": { "result": "ok", "failure": null, "phases": phases, "segments": segments },
+        "plant": {},
+    });
+    w.w.write_metadata(&mcap::records::Metadata {
+        name: "run".into(),
+        metadata: BTreeMap::from([("clock".into(), "lockstep".into())]),
+    })
+    .unwrap();
+    w.w.write_metadata(&mcap::records::Metadata {
+        name: "summary".into(),
+        metadata: BTreeMap::from([("json".into(), summary.to_string())]),
+    })
+    .unwrap();
+    w.w.finish().unwrap();
+}
+
+/// The palm pose that carries 1 - h of the object's motion from (x_b0, yaw_b0) to
+/// (x_b, yaw_b), rotating about the object's vertical axis, from (x_p0, yaw_p0).
+fn palm_pose(
+    x_p0: nalgebra::Vector3<f64>,
+    yaw_p0: f64,
+    x_b0: nalgebra::Vector3<f64>,
+    yaw_b0: f64,
+    x_b: nalgebra::Vector3<f64>,
+    yaw_b: f64,
+    h: f64,
+) -> (nalgebra::Vector3<f64>, f64) {
+    let turn = (1.0 - h) * (yaw_b - yaw_b0);
+    let x_p = x_b - rot_z(turn) * (x_b0 - x_p0) - h * (x_b - x_b0);
+    (x_p, yaw_p0 + turn)
 }

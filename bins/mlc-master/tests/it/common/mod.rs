@@ -60,7 +60,7 @@ pub(crate) fn initial_state() -> SeqInput {
         let q = SVector::<f64, 4>::from_iterator(floats(&hand.as_array().unwrap()[i]));
         ha.fingers[i].fk(&q).translation.vector
     });
-    SeqInput { palm, tips }
+    SeqInput::kinematic(palm, tips)
 }
 
 /// One run of the ideal loop; `stuck_palm` leaves the palm where it starts.
