@@ -46,8 +46,9 @@ fn variant_with_task(s: &Scratch, from: &str, to: &str, task_edits: &[(&str, &st
 #[test]
 fn a_heavier_box_that_slips_fails_the_run_and_the_mlc_sees_the_slip() {
     let s = Scratch::new("slip");
-    // 25 % heavier: the squeeze tuned for 0.1 kg no longer holds it in the lift
-    let launch = variant(&s, "mass = 0.1 ", "mass = 0.125 ");
+    // twice the mass the task plans its grasp force for: the force that holds 0.1 kg with
+    // the task's margin no longer holds it in the lift
+    let launch = variant(&s, "mass = 0.1 ", "mass = 0.2 ");
     let run = s.launch(&launch, &["--quiet", "--no-record"]);
     let sum = &run.summary;
     assert_eq!(
@@ -93,12 +94,13 @@ fn a_heavier_box_that_slips_fails_the_run_and_the_mlc_sees_the_slip() {
 #[test]
 fn a_grasp_that_slides_is_not_ok_even_when_the_controllers_say_so() {
     let s = Scratch::new("slide");
-    // 15 % heavier, and the MLC's grasp watch blinded: the fingertips slide along the box in
-    // the lift, the box follows late, and every phase converges on the MLC's estimate
+    // 60 % heavier than the task plans for, and the MLC's grasp watch blinded: the
+    // fingertips slide along the box in the lift, the box follows late, and every phase
+    // converges on the MLC's estimate
     let launch = variant_with_task(
         &s,
         "mass = 0.1 ",
-        "mass = 0.115 ",
+        "mass = 0.16 ",
         &[
             ("vibration_floor_mps2 = 0.5", "vibration_floor_mps2 = 100.0"),
             ("distance_tol_m = 0.003", "distance_tol_m = 0.05"),

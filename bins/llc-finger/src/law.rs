@@ -335,7 +335,7 @@ mod tests {
             *c.tip(),
             lim,
         );
-        let free = FingerCore::new(&wide, I, &Config::default()).unwrap();
+        let mut free = FingerCore::new(&wide, I, &Config::default()).unwrap();
         let (x, _) = core.tip_kinematics(&q0());
         let inputs = FingerInputs {
             joints: Some(joints(I, &q0())),

@@ -476,7 +476,8 @@ impl Sequencer {
         }
         for i in 0..GRASP_FINGERS {
             for j in i + 1..GRASP_FINGERS {
-                let d = ((input.tips[j] - input.tips[i]).norm() - grasp.distance(i, j)).abs();
+                // the contact points less the squeeze, as the grasp geometry knows them
+                let d = ((tips[j] - tips[i]).norm() - grasp.distance(i, j)).abs();
                 self.dist_sq += d * d;
                 self.dist_n += 1;
                 self.dist_max = self.dist_max.max(d);

@@ -79,8 +79,9 @@ pub fn tip_force(jacobian: &SMatrix<f64, 3, 4>, tau: &Vector4<f64>) -> Vector3<f
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ForceLoopConfig {
-    /// k of `s_dot = k (N_ref - N)`, m/(N s) (default 1.5e-3: with a contact of 2000 N/m
-    /// in series, a loop of 3 rad/s, well below the fingertip position loop's 10 rad/s).
+    /// k of `s_dot = k (N_ref - N)`, m/(N s) (default 3e-3: with a contact of 2000 N/m
+    /// in series, a loop of 6 rad/s, below the fingertip position loop's 10 rad/s; the
+    /// finger's own compliance in series makes it slower still).
     pub gain: f64,
     /// largest |s|, m (default 0.004: twice what 3 N needs on a 2000 N/m contact).
     pub max_squeeze: f64,
@@ -98,7 +99,7 @@ pub struct ForceLoopConfig {
 impl Default for ForceLoopConfig {
     fn default() -> Self {
         Self {
-            gain: 1.5e-3,
+            gain: 3e-3,
             max_squeeze: 0.004,
             max_rate: 0.01,
             filter_s: 0.01,

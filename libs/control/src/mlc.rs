@@ -14,8 +14,17 @@
 //!
 //! Feed-forward: the thesis drops q_a_dot from (4.1) and (4.24), which gives the ramp
 //! error of its Figs. 5.2-5.5 (e -> -q_a_dot / (gamma_A + gamma_H) for a goal moving at
-//! constant velocity). Here it is added back, switchable ([`FeedForward`]); it is shared
-//! between arm and hand in proportion to their gains unless a fixed share is configured.
+//! constant velocity). Here it is added back, switchable ([`FeedForward`]), as
+//! q_b_H = -gamma_H e + s_H q_a_dot and q_b_A = -gamma_A e + s_A q_a_dot with
+//! s_A + s_H = 1, so that (4.32) becomes q_b = -(gamma_A + gamma_H) e + q_a_dot and the
+//! error obeys e_dot = -(gamma_A + gamma_H) e whatever the goal's velocity. The split
+//! ([`FeedForwardSplit`]) is by default the gains' own, s_H = gamma_H / (gamma_A + gamma_H)
+//! at each cycle: then q_b_H = gamma_H (q_a_dot / gamma - e) and q_b_A = gamma_A
+//! (q_a_dot / gamma - e) are the same vector scaled by each gain, and the hand does
+//! gamma_H / (gamma_A + gamma_H) of the object's motion at every instant, as without
+//! feed-forward once the ramp error has settled (the co-motion of the thesis' Fig. 5.10).
+//! A fixed split gives the arm a constant share instead; with all of it to the arm the
+//! hand only corrects e, which feed-forward keeps near zero, so the hand hardly moves.
 //!
 //! Gains may change during a task through the [`GainScheduler`] (smooth, C1 transitions).
 
@@ -149,14 +158,33 @@ impl GainScheduler {
     }
 }
 
+/// How the feed-forward q_a_dot is divided between the arm (4.24) and the hand (4.1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FeedForwardSplit {
+    /// `"gains"`: the arm gets gamma_A / (gamma_A + gamma_H), the hand gamma_H /
+    /// (gamma_A + gamma_H), from the gains of each cycle (scheduled gains included); all
+    /// to the arm while both gains are zero.
+    Gains,
+    /// `"fixed"`: the arm gets `arm_share`, the hand 1 - `arm_share`, whatever the gains.
+    Fixed,
+}
+
 /// The feed-forward term q_a_dot that the thesis left out of (4.1), (4.24).
+///
+/// TOML: `feedforward = { enabled = true }` (split by the gains, the default), the same
+/// with `split = "gains"`, or `{ enabled = true, split = "fixed", arm_share = 1.0 }`. An
+/// `arm_share` without `split` means `split = "fixed"`.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FeedForward {
     /// add q_a_dot (default true; false reproduces the thesis and its ramp error).
     pub enabled: bool,
-    /// share of q_a_dot given to the arm in [0, 1] (the hand gets the rest). Absent:
-    /// gamma_A / (gamma_A + gamma_H), all to the arm when both gains are zero.
+    /// how q_a_dot is divided: `"gains"` or `"fixed"`; absent: `"fixed"` when `arm_share`
+    /// is given, else `"gains"`.
+    pub split: Option<FeedForwardSplit>,
+    /// with `split = "fixed"`: the arm's share of q_a_dot in [0, 1] (the hand gets the
+    /// rest); not allowed with `split = "gains"`.
     pub arm_share: Option<f64>,
 }
 
@@ -164,7 +192,56 @@ impl Default for FeedForward {
     fn default() -> Self {
         Self {
             enabled: true,
+            split: None,
             arm_share: None,
+        }
+    }
+}
+
+impl FeedForward {
+    /// The split in force: `split`, else `"fixed"` when `arm_share` is given, else `"gains"`.
+    pub fn split(&self) -> FeedForwardSplit {
+        match (self.split, self.arm_share) {
+            (Some(s), _) => s,
+            (None, Some(_)) => FeedForwardSplit::Fixed,
+            (None, None) => FeedForwardSplit::Gains,
+        }
+    }
+
+    /// The shares (s_A, s_H) of q_a_dot given to the arm and to the hand with the gains `g`:
+    /// (0, 0) when disabled, else s_A + s_H = 1.
+    pub fn shares(&self, g: &MlcGains) -> (f64, f64) {
+        if !self.enabled {
+            return (0.0, 0.0);
+        }
+        let arm = match self.split() {
+            FeedForwardSplit::Fixed => self.arm_share.unwrap_or(1.0),
+            FeedForwardSplit::Gains if g.gamma_a + g.gamma_h > 0.0 => {
+                g.gamma_a / (g.gamma_a + g.gamma_h)
+            }
+            FeedForwardSplit::Gains => 1.0,
+        };
+        (arm, 1.0 - arm)
+    }
+
+    /// `arm_share` in [0, 1], given exactly when the split is `"fixed"`.
+    pub fn validate(&self) -> Result<(), ControlError> {
+        match (self.split(), self.arm_share) {
+            (FeedForwardSplit::Fixed, None) => Err(ControlError::InvalidConfig {
+                field: "feedforward.arm_share",
+                reason: "required with split = \"fixed\": the arm's share of q_a_dot, a number in [0, 1]",
+            }),
+            (FeedForwardSplit::Gains, Some(_)) => Err(ControlError::InvalidConfig {
+                field: "feedforward.arm_share",
+                reason: "only with split = \"fixed\"; split = \"gains\" gives the arm gamma_A / (gamma_A + gamma_H)",
+            }),
+            (FeedForwardSplit::Fixed, Some(s)) if !(0.0..=1.0).contains(&s) => {
+                Err(ControlError::InvalidConfig {
+                    field: "feedforward.arm_share",
+                    reason: "must be in [0, 1] (the arm's share of q_a_dot; the hand gets the rest)",
+                })
+            }
+            _ => Ok(()),
         }
     }
 }
@@ -204,15 +281,7 @@ impl MlcConfig {
                 reason: "must be in (0, 0.1)",
             });
         }
-        if let Some(s) = self.feedforward.arm_share
-            && !(0.0..=1.0).contains(&s)
-        {
-            return Err(ControlError::InvalidConfig {
-                field: "feedforward.arm_share",
-                reason: "must be in [0, 1]",
-            });
-        }
-        Ok(())
+        self.feedforward.validate()
     }
 }
 
@@ -327,17 +396,9 @@ impl<const H: usize> Mlc<H> {
         let d = position_error(&o_t_b.translation.vector, &input.goal.translation.vector);
         let e = stack(&d, &rot.rho);
 
-        // Feed-forward shares.
-        let (ff_a, ff_h) = if self.config.feedforward.enabled {
-            let a = match self.config.feedforward.arm_share {
-                Some(s) => s,
-                None if g.gamma_a + g.gamma_h > 0.0 => g.gamma_a / (g.gamma_a + g.gamma_h),
-                None => 1.0,
-            };
-            (a, 1.0 - a)
-        } else {
-            (0.0, 0.0)
-        };
+        // Feed-forward shares s_A + s_H = 1 of q_a_dot, so that the sum (4.32) carries all
+        // of it (the split by the gains: s_H = gamma_H / (gamma_A + gamma_H) this cycle).
+        let (ff_a, ff_h) = self.config.feedforward.shares(&g);
         // (4.1) and (4.24), with the optional feed-forward.
         let qb_h = -g.gamma_h * e + ff_h * input.goal_twist;
         let qb_a = -g.gamma_a * e + ff_a * input.goal_twist;

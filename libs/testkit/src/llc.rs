@@ -531,7 +531,7 @@ pub fn check_mode<T: LlcTask>(bin: &LlcBinary<'_, T>) {
 /// cycle, for the task's own checks.
 pub fn assert_cycles_do_not_allocate<P, const N: usize>(
     test: &str,
-    core: P::Task,
+    mut core: P::Task,
     freshness: Freshness,
     q0: SVector<f64, N>,
     goal: <P::Task as LlcTask>::Goal,
@@ -598,7 +598,7 @@ pub fn assert_cycles_do_not_allocate<P, const N: usize>(
 pub fn bench_cycle<T: LlcTask>(
     c: &mut Criterion,
     name: &str,
-    core: T,
+    mut core: T,
     freshness: Freshness,
     joints: T::JointState,
     goal: T::Goal,

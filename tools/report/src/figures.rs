@@ -1,24 +1,29 @@
 //! The thesis figures on our run, as [`Figure`]s: object position and orientation against
 //! their references and the errors (Figs. 2.6, 5.2-5.5, 5.9), fingertip mutual distances and
-//! their errors (Figs. 5.6-5.7), joint velocity references (Fig. 5.10), contact force angles
-//! against the friction cone (Fig. 2.7), tendon tensions, and loop timing histograms.
+//! their errors (Figs. 5.6-5.7), the tracking error on the constant-velocity parts against
+//! the thesis' ramp error (Section 5.1), joint velocity references and the hand's and the
+//! arm's parts of the object's motion (Fig. 5.10), contact force angles against the friction
+//! cone (Fig. 2.7), tendon tensions, and loop timing histograms.
 
-use crate::analysis::{self, GraspInterval};
+use crate::analysis::{self, GraspInterval, Phase};
 use crate::data::{FINGERS, Run, Series};
+use crate::motion::{self, RampSegment, ShareSegment, Split};
 use crate::plot::{
     EST_BLUE, Figure, HLine, Line, PALETTE, Panel, PanelKind, REF_RED, TRUE_BLACK, histogram,
     log_histogram,
 };
 
 /// Every figure name, in report order.
-pub const NAMES: [&str; 11] = [
+pub const NAMES: [&str; 13] = [
     "object_position",
     "object_position_error",
     "object_orientation",
     "object_orientation_error",
+    "ramp_error",
     "fingertip_distances",
     "fingertip_distance_errors",
     "joint_velocity_refs",
+    "hand_arm_share",
     "friction_cone",
     "tendon_tensions",
     "loop_lateness",
@@ -73,7 +78,7 @@ fn zero_line() -> HLine {
 const RGBA_GREY: plotters::style::RGBColor = plotters::style::RGBColor(110, 110, 110);
 
 /// Builds every figure of [`NAMES`] (in that order).
-pub fn build(run: &Run, grasp: &[GraspInterval]) -> Vec<Figure> {
+pub fn build(run: &Run, phases: &[Phase], grasp: &[GraspInterval]) -> Vec<Figure> {
     let t_range = (0.0, run.duration_s().max(1e-3));
     let fig = |name: &str, title: &str, cols: usize, panels: Vec<Panel>| Figure {
         name: name.to_owned(),
@@ -409,59 +414,252 @@ pub fn build(run: &Run, grasp: &[GraspInterval]) -> Vec<Figure> {
         }
     }
 
+    let ramp = ramp_panels(run, grasp, &motion::ramp_segments(run, phases));
+    let share = share_panels(run, grasp, &motion::shares(run, phases));
+
     vec![
         fig(
-            NAMES[0],
+            "object_position",
             "Object position vs reference (Figs. 2.6, 5.2, 5.9)",
             1,
             position,
         ),
         fig(
-            NAMES[1],
+            "object_position_error",
             "Object position error (Figs. 5.3, 5.9)",
             1,
             position_error,
         ),
         fig(
-            NAMES[2],
+            "object_orientation",
             "Object orientation vs reference, axis-angle vector (Figs. 2.6, 5.4)",
             1,
             orientation,
         ),
         fig(
-            NAMES[3],
+            "object_orientation_error",
             "Object rotation error ρ (Figs. 5.5, 5.9)",
             1,
             orientation_error,
         ),
         fig(
-            NAMES[4],
+            "ramp_error",
+            "Tracking error on the constant-velocity parts vs the thesis' ramp error (Figs. 5.3, 5.5)",
+            1,
+            ramp,
+        ),
+        fig(
+            "fingertip_distances",
             "Fingertip mutual distances (Fig. 5.6)",
             1,
             distances,
         ),
         fig(
-            NAMES[5],
+            "fingertip_distance_errors",
             "Fingertip distance errors (Fig. 5.7)",
             1,
             distance_errors,
         ),
         fig(
-            NAMES[6],
+            "joint_velocity_refs",
             "Joint velocity references of arm and fingers (Fig. 5.10)",
             1,
             vel,
         ),
         fig(
-            NAMES[7],
+            "hand_arm_share",
+            "The arm's and the hand's parts of the object's motion (Fig. 5.10, (4.32))",
+            1,
+            share,
+        ),
+        fig(
+            "friction_cone",
             "Contact force angle vs friction cone (Fig. 2.7)",
             2,
             cone,
         ),
-        fig(NAMES[8], "Tendon tensions T1-T6", 2, tendons),
-        fig(NAMES[9], "Loop wake-up lateness per process", 4, lateness),
-        fig(NAMES[10], "Loop compute time per process", 4, compute),
+        fig("tendon_tensions", "Tendon tensions T1-T6", 2, tendons),
+        fig(
+            "loop_lateness",
+            "Loop wake-up lateness per process",
+            4,
+            lateness,
+        ),
+        fig("loop_compute", "Loop compute time per process", 4, compute),
     ]
+}
+
+/// |d| and |rho| of the MLC in the coordinated phases, the thesis' ramp error |v| / gamma,
+/// |w| / gamma (with gamma of each sample) over each constant-velocity part, and the
+/// measured mean over the steady window.
+fn ramp_panels(run: &Run, grasp: &[GraspInterval], segs: &[RampSegment]) -> Vec<Panel> {
+    let task = &run.task;
+    let norm = |e: &[f64]| (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+    let panel = |lin: bool| {
+        let (scale, unit, sym, speed): (f64, &str, &str, fn(&RampSegment) -> f64) = if lin {
+            (1e3, "mm", "|d|", |g| g.speed_mps)
+        } else {
+            (1e3, "mrad", "|ρ|", |g| g.speed_radps)
+        };
+        let off = if lin { 0 } else { 3 };
+        let analytic: Vec<Vec<(f64, f64)>> = segs
+            .iter()
+            .filter(|g| speed(g) > 0.0)
+            .map(|g| {
+                task.t
+                    .iter()
+                    .zip(&task.v)
+                    .filter(|(t, _)| **t >= g.cv_start_s && **t <= g.cv_end_s)
+                    .filter_map(|(t, s)| {
+                        let gamma = s.gains[0] + s.gains[1];
+                        (gamma > 0.0).then(|| (*t, scale * speed(g) / gamma))
+                    })
+                    .collect()
+            })
+            .collect();
+        let steady: Vec<Vec<(f64, f64)>> = segs
+            .iter()
+            .filter(|g| speed(g) > 0.0)
+            .map(|g| {
+                let y = scale
+                    * if lin {
+                        g.steady_pos_m
+                    } else {
+                        g.steady_rot_rad
+                    };
+                vec![(g.steady_start_s(), y), (g.cv_end_s, y)]
+            })
+            .collect();
+        let what = if lin { "v" } else { "ω" };
+        let mut p = time_panel(
+            format!(
+                "MLC {sym} in the coordinated phases; thesis ramp error {what}/(γ_A+γ_H) on the constant-velocity parts"
+            ),
+            &format!("{sym} ({unit})"),
+            vec![
+                Line::new(format!("MLC {sym} (estimate)"), EST_BLUE, vec![]).segments(pieces(
+                    task,
+                    grasp,
+                    |s| scale * norm(&s.error[off..off + 3]),
+                )),
+                Line::new(format!("ramp error {what}/γ"), REF_RED, vec![])
+                    .segments(analytic)
+                    .dashed()
+                    .width(2),
+                Line::new("measured steady mean", TRUE_BLACK, vec![])
+                    .segments(steady)
+                    .width(3),
+            ],
+            vec![zero_line()],
+        );
+        if p.note.is_empty() && !segs.iter().any(|g| speed(g) > 0.0) {
+            p.note = format!(
+                "no constant-velocity {} in this run",
+                if lin { "translation" } else { "rotation" }
+            );
+        }
+        p
+    };
+    vec![panel(true), panel(false)]
+}
+
+/// Per coordinated phase, from its start: the object's rotation about the commanded axis and
+/// translation along the commanded direction, the palm's and the hand's parts, the hand's
+/// part at the gains' share, and the hand's share so far against gamma_H / (gamma_A + gamma_H).
+fn share_panels(run: &Run, grasp: &[GraspInterval], segs: &[ShareSegment]) -> Vec<Panel> {
+    let source = motion::object_source(run).describe();
+    let motion_panel = |rot: bool| {
+        let (scale, unit, what) = if rot {
+            (
+                180.0 / std::f64::consts::PI,
+                "deg",
+                "rotation about the commanded axis",
+            )
+        } else {
+            (1e3, "mm", "translation along the commanded direction")
+        };
+        let pick = |g: &ShareSegment| {
+            if rot {
+                g.rotation.clone()
+            } else {
+                g.translation.clone()
+            }
+        };
+        let splits: Vec<Split> = segs.iter().filter_map(pick).collect();
+        let col = |f: fn(&(f64, f64, f64, f64, f64)) -> f64| -> Vec<Vec<(f64, f64)>> {
+            splits
+                .iter()
+                .map(|s| s.series.iter().map(|x| (x.0, scale * f(x))).collect())
+                .collect()
+        };
+        let mut p = time_panel(
+            format!("object {what} since each phase start ({source})"),
+            &format!("{} ({unit})", if rot { "angle" } else { "displacement" }),
+            vec![
+                Line::new("object", TRUE_BLACK, vec![])
+                    .segments(col(|x| x.1))
+                    .width(2),
+                Line::new("carried by the palm (arm)", EST_BLUE, vec![]).segments(col(|x| x.2)),
+                Line::new("in the hand", PALETTE[1], vec![])
+                    .segments(col(|x| x.3))
+                    .width(2),
+                Line::new("γ_H/(γ_A+γ_H) of the object", REF_RED, vec![])
+                    .segments(col(|x| x.4))
+                    .dashed(),
+            ],
+            vec![zero_line()],
+        );
+        if run.palm.is_empty() {
+            p.note = "no /arm/palm_state in the recording".into();
+        } else if splits.is_empty() && p.note.is_empty() {
+            p.note = format!(
+                "no commanded {} in a coordinated phase",
+                if rot { "rotation" } else { "translation" }
+            );
+        }
+        p
+    };
+    // The hand's share so far, once the motion is a tenth of the phase's.
+    let share_of = |rot: bool| -> Vec<Vec<(f64, f64)>> {
+        segs.iter()
+            .filter_map(|g| {
+                if rot {
+                    g.rotation.as_ref()
+                } else {
+                    g.translation.as_ref()
+                }
+            })
+            .map(|s| {
+                s.series
+                    .iter()
+                    .filter(|x| x.1.abs() >= 0.1 * s.total.abs() && x.1 != 0.0)
+                    .map(|x| (x.0, 100.0 * x.3 / x.1))
+                    .collect()
+            })
+            .collect()
+    };
+    let mut share = time_panel(
+        "the hand's share of the object's motion so far vs γ_H/(γ_A+γ_H)".into(),
+        "hand share (%)",
+        vec![
+            Line::new("of the rotation", PALETTE[1], vec![])
+                .segments(share_of(true))
+                .width(2),
+            Line::new("of the translation", PALETTE[2], vec![])
+                .segments(share_of(false))
+                .width(2),
+            Line::new("γ_H/(γ_A+γ_H)", REF_RED, vec![])
+                .segments(pieces(&run.task, grasp, |s| {
+                    100.0 * motion::hand_gain_share(s.gains)
+                }))
+                .dashed(),
+        ],
+        vec![zero_line()],
+    );
+    if run.palm.is_empty() {
+        share.note = "no /arm/palm_state in the recording".into();
+    }
+    vec![motion_panel(true), motion_panel(false), share]
 }
 
 /// True-pose error against the reference at each `/task/state` sample (with the latest

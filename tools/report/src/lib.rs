@@ -10,7 +10,9 @@
 //! | `object_position`, `object_position_error` | Figs. 2.6, 5.2, 5.3, 5.9; d of (2.20) | `/task/state`, `/sim/truth` |
 //! | `object_orientation`, `object_orientation_error` | Figs. 2.6, 5.4, 5.5, 5.9; rho of (2.22) | same |
 //! | `fingertip_distances`, `fingertip_distance_errors` | Figs. 5.6, 5.7; d_ij of (4.4) | `/finger/<i>/tip_state`, `/task/state` |
+//! | `ramp_error` | Figs. 5.3, 5.5; the ramp error v / (gamma_A + gamma_H) of (4.32) | `/task/state` |
 //! | `joint_velocity_refs` | Fig. 5.10 | `/arm/joint_vel_ref`, `/finger/<i>/joint_vel_ref` |
+//! | `hand_arm_share` | Fig. 5.10; gamma_H / (gamma_A + gamma_H) of (4.32) | `/arm/palm_state`, `/sim/truth`, `/task/state` |
 //! | `friction_cone` | Fig. 2.7 (right) | `/sim/truth`, the scene attachment's `mu` |
 //! | `tendon_tensions` | (4.65) | `/finger/<i>/tendon_state` |
 //! | `loop_lateness`, `loop_compute` | - | `/status/<process>` |
@@ -26,6 +28,7 @@ pub mod analysis;
 pub mod data;
 mod error;
 pub mod figures;
+pub mod motion;
 pub mod plot;
 pub mod report;
 pub mod verify;
@@ -86,7 +89,7 @@ pub fn write_report(run: &data::Run, dir: &Path) -> Result<Written, ReportError>
     let grasp = analysis::grasp_intervals(run, &phases);
     let mut files = Vec::new();
     let mut names = Vec::new();
-    for fig in figures::build(run, &grasp) {
+    for fig in figures::build(run, &phases, &grasp) {
         files.extend(plot::render(&fig, &phases, dir)?);
         names.push(fig.name);
     }

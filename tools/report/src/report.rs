@@ -8,6 +8,7 @@ use serde_json::Value;
 
 use crate::analysis::{self, Computed, Phase};
 use crate::data::{FINGERS, Run};
+use crate::motion::{self, Split};
 
 /// Captions of the plots, by figure name.
 fn caption(name: &str) -> &'static str {
@@ -30,7 +31,13 @@ fn caption(name: &str) -> &'static str {
         "fingertip_distance_errors" => {
             "Distance errors d_ij - d_ij(grasp) during the coordinated phases"
         }
+        "ramp_error" => {
+            "The MLC's |d| and |ρ| in the coordinated phases against the thesis' ramp error v/(γ_A+γ_H), ω/(γ_A+γ_H) on each constant-velocity part (red, dashed: what the law without feed-forward settles at), and the measured mean over the last half of each part (black)"
+        }
         "joint_velocity_refs" => "Joint velocity references of the arm and of each finger",
+        "hand_arm_share" => {
+            "Per coordinated phase, from its start: the object's rotation about the commanded axis and translation along the commanded direction, the part the palm carried (pT_b held) and the in-hand part (pT_b's change), against γ_H/(γ_A+γ_H) of the object's motion (red, dashed); below, the hand's share so far"
+        }
         "friction_cone" => {
             "Angle between each contact force and its contact normal, active contacts only, against the friction-cone half-angle atan(μ)"
         }
@@ -48,6 +55,15 @@ fn caption(name: &str) -> &'static str {
 fn f(v: &Value, scale: f64, digits: usize) -> String {
     v.as_f64()
         .map_or("-".into(), |x| format!("{:.*}", digits, x * scale))
+}
+
+/// `x` with `digits` decimals, without a minus sign on a value that rounds to zero.
+fn fixed(x: f64, digits: usize) -> String {
+    let s = format!("{x:.digits$}");
+    match s.strip_prefix('-') {
+        Some(rest) if rest.chars().all(|c| c == '0' || c == '.') => rest.to_owned(),
+        _ => s,
+    }
 }
 
 fn opt(v: Option<f64>, scale: f64, digits: usize) -> String {
@@ -150,6 +166,9 @@ pub fn render(run: &Run, phases: &[Phase], computed: &Computed, plots: &[String]
         Some(s) => summary_from_metadata(&mut o, s),
         None => summary_computed(&mut o, computed),
     }
+
+    ramp_section(&mut o, run, phases);
+    share_section(&mut o, run, phases);
 
     // Plots.
     let _ = writeln!(o, "## Plots\n");
@@ -355,4 +374,117 @@ fn summary_computed(o: &mut String, c: &Computed) {
             s[0], s[1], s[2], s[3]
         ))
     );
+}
+
+/// Per constant-velocity part: the thesis' ramp error against the measured steady error.
+fn ramp_section(o: &mut String, run: &Run, phases: &[Phase]) {
+    let segs = motion::ramp_segments(run, phases);
+    let _ = writeln!(
+        o,
+        "## Ramp error on the constant-velocity parts (Figs. 5.2-5.5)\n"
+    );
+    if segs.is_empty() {
+        let _ = writeln!(
+            o,
+            "No coordinated phase with a constant-velocity reference in this run.\n"
+        );
+        return;
+    }
+    let _ = writeln!(
+        o,
+        "While the reference moves at constant (v, ω), the thesis' law (no feed-forward of \
+         q_a_dot) settles at e = -(v, ω)/(γ_A+γ_H) (4.32); feed-forward removes it. Steady: \
+         the MLC's mean \\|d\\|, \\|ρ\\| over the last half of the constant-velocity part.\n"
+    );
+    let _ = writeln!(
+        o,
+        "| segment | constant part (s) | feed-forward | v (mm/s) | ω (mrad/s) | γ_A+γ_H (1/s) | v/γ (mm) | steady \\|d\\| (mm) | ω/γ (mrad) | steady \\|ρ\\| (mrad) |"
+    );
+    let _ = writeln!(o, "|---|---|---|---|---|---|---|---|---|---|");
+    for g in &segs {
+        let _ = writeln!(
+            o,
+            "| {} | {:.2}-{:.2} | {} | {:.2} | {:.1} | {:.2} | {:.3} | {:.3} | {:.2} | {:.2} |",
+            g.phase,
+            g.cv_start_s,
+            g.cv_end_s,
+            g.feed_forward.map_or("-", |b| if b { "on" } else { "off" }),
+            g.speed_mps * 1e3,
+            g.speed_radps * 1e3,
+            g.gamma,
+            g.ramp_pos_m() * 1e3,
+            g.steady_pos_m * 1e3,
+            g.ramp_rot_rad() * 1e3,
+            g.steady_rot_rad * 1e3,
+        );
+    }
+    let _ = writeln!(o);
+}
+
+/// Per coordinated phase: the arm's and the hand's parts of the object's motion.
+fn share_section(o: &mut String, run: &Run, phases: &[Phase]) {
+    let _ = writeln!(
+        o,
+        "## The arm's and the hand's parts of the object's motion (Fig. 5.10)\n"
+    );
+    if run.palm.is_empty() {
+        let _ = writeln!(o, "No /arm/palm_state in the recording.\n");
+        return;
+    }
+    let segs = motion::shares(run, phases);
+    if segs.is_empty() {
+        let _ = writeln!(
+            o,
+            "No coordinated phase that moves the object in this run.\n"
+        );
+        return;
+    }
+    let _ = writeln!(
+        o,
+        "From each phase's start, from {} and the palm pose (/arm/palm_state): the \
+         object's motion about the commanded axis or along the commanded direction, the part \
+         the palm carried (pT_b held) and the in-hand part (pT_b's change). The gains' share \
+         is γ_H/(γ_A+γ_H) weighted over the motion, what (4.32) gives the hand when \
+         q_b_H and q_b_A are in proportion to their gains.\n",
+        motion::object_source(run).describe()
+    );
+    let _ = writeln!(
+        o,
+        "| segment | motion | commanded | object | palm (arm) | in the hand | hand share | γ_H/(γ_A+γ_H) | difference (points) |"
+    );
+    let _ = writeln!(o, "|---|---|---|---|---|---|---|---|---|");
+    let row = |o: &mut String, phase: &str, what: &str, s: &Split, scale: f64, unit: &str| {
+        let _ = writeln!(
+            o,
+            "| {phase} | {what} | {} {unit} | {} {unit} | {} {unit} | {} {unit} | {} % | {} % | {}{} |",
+            fixed(s.commanded * scale, 2),
+            fixed(s.total * scale, 2),
+            fixed(s.palm * scale, 2),
+            fixed(s.hand * scale, 2),
+            fixed(100.0 * s.hand_share(), 1),
+            fixed(100.0 * s.gain_share(), 1),
+            if s.hand_share() >= s.gain_share() {
+                "+"
+            } else {
+                ""
+            },
+            fixed(100.0 * (s.hand_share() - s.gain_share()), 1),
+        );
+    };
+    for g in &segs {
+        if let Some(s) = &g.rotation {
+            row(
+                o,
+                &g.phase,
+                "rotation",
+                s,
+                180.0 / std::f64::consts::PI,
+                "°",
+            );
+        }
+        if let Some(s) = &g.translation {
+            row(o, &g.phase, "translation", s, 1e3, "mm");
+        }
+    }
+    let _ = writeln!(o);
 }

@@ -130,13 +130,41 @@ fn bad_values_and_orders_are_named() {
         msg.contains("phase 1 (release)") && msg.contains("closed grasp"),
         "{msg}"
     );
-    // a contact point off the box surface
-    let text = shipped_text().replace("[0.03, -0.0125, 0.0],", "[0.02, -0.0125, 0.0],");
+    // a contact line that misses the box, and a contact point off its surface
+    let text = shipped_text().replace(
+        "{ side = \"+x\", at = [-0.0125, 0.0] }",
+        "{ side = \"+x\", at = [-0.05, 0.0] }",
+    );
     let msg = err(&text);
     assert!(
-        msg.contains("hand.contacts") && msg.contains("finger 1"),
+        msg.contains("hand.contacts") && msg.contains("finger 1") && msg.contains("misses"),
         "{msg}"
     );
+    let text = shipped_text().replace(
+        "{ side = \"+x\", at = [-0.0125, 0.0] }",
+        "[0.02, -0.0125, 0.0]",
+    );
+    let msg = err(&text);
+    assert!(
+        msg.contains("hand.contacts") && msg.contains("not on the surface"),
+        "{msg}"
+    );
+    // a size field of another shape, a missing one, an unknown shape, no mass
+    let text = shipped_text().replace("shape = \"box\"", "shape = \"sphere\"");
+    let msg = err(&text);
+    assert!(msg.contains("object.size") && msg.contains("Sphere"), "{msg}");
+    let text = shipped_text().replace("size = [0.06, 0.06, 0.06]\nmass", "mass");
+    let msg = err(&text);
+    assert!(msg.contains("object.size") && msg.contains("missing"), "{msg}");
+    let text = shipped_text().replace("shape = \"box\"", "shape = \"cone\"");
+    let msg = err(&text);
+    assert!(msg.contains("cone") && msg.contains("sphere"), "{msg}");
+    let text = shipped_text().replace("mass = 0.1 ", "mass = -0.1 ");
+    let msg = err(&text);
+    assert!(msg.contains("object.mass"), "{msg}");
+    let text = shipped_text().replace("safety = 1.5", "safety = 0.9");
+    let msg = err(&text);
+    assert!(msg.contains("grasp.safety") && msg.contains("0.9"), "{msg}");
     // a missing timeout
     let text = shipped_text().replace("timeout = 10.0\npos_tol = 0.001", "pos_tol = 0.001");
     let msg = err(&text);

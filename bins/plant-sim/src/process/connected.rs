@@ -179,6 +179,7 @@ impl ConnectedPlant {
             self.task_view = Some(TaskView {
                 phase_kind: t.phase_kind,
                 grasp_closed: t.grasp_closed.map(|c| c != 0),
+                normal_force_ref: t.normal_force_ref,
             });
             let over = [TaskPhase::Done.code(), TaskPhase::Failed.code()];
             if self.task_over.is_none() && over.contains(&t.phase_kind) {

@@ -7,7 +7,9 @@
 //!   integration step: how far each grasp fingertip slides along the object (its position in
 //!   the object frame against where it was when the grasp loaded), the longest time a closed
 //!   finger's contact was off, the slip events, the least T1-T4 tension, the worst
-//!   friction-cone margin and the least normal force, all over that span only.
+//!   friction-cone margin, the least normal force, and how far each normal force strays
+//!   from the one the MLC commands (`task/state` `normal_force_ref`, the grasp force it
+//!   planned from the load), all over that span only.
 //! - [`judge`] turns those figures and the final object pose into named checks against the
 //!   task file's `[verdict]` bounds ([`VerdictBounds`]); the run is ok only when every check
 //!   passes (a NaN fails every check it enters).
@@ -38,6 +40,9 @@ pub struct VerdictBounds {
     pub min_tension_n: f64,
     /// least friction-cone margin over the loaded grasp, rad (inside the cone)
     pub min_friction_margin_rad: f64,
+    /// largest deviation of a contact's normal force from the MLC's ref over the loaded
+    /// grasp, as a fraction of the ref
+    pub max_normal_force_error: f64,
     /// final object position against the support target, m
     pub final_pos_tol_m: f64,
     /// final object orientation against the support target, rad
@@ -55,6 +60,7 @@ impl Default for VerdictBounds {
             max_slip_events: 0,
             min_tension_n: 0.0,
             min_friction_margin_rad: 0.0,
+            max_normal_force_error: 0.15,
             final_pos_tol_m: 0.005,
             final_rot_tol_rad: 0.05,
             final_pose: true,
@@ -63,8 +69,9 @@ impl Default for VerdictBounds {
 }
 
 /// The ranges a `[verdict]` bound may take: (field, least, greatest, unit).
-const BOUND_RANGES: [(&str, f64, f64, &str); 6] = [
+const BOUND_RANGES: [(&str, f64, f64, &str); 7] = [
     ("max_slide_m", 1e-4, 0.05, "m"),
+    ("max_normal_force_error", 0.01, 10.0, ""),
     ("max_contact_gap_s", 0.0, 1.0, "s"),
     ("min_tension_n", 0.0, 10.0, "N"),
     ("min_friction_margin_rad", 0.0, 1.5, "rad"),
@@ -113,6 +120,7 @@ impl VerdictBounds {
             "max_contact_gap_s" => self.max_contact_gap_s,
             "min_tension_n" => self.min_tension_n,
             "min_friction_margin_rad" => self.min_friction_margin_rad,
+            "max_normal_force_error" => self.max_normal_force_error,
             "final_pos_tol_m" => self.final_pos_tol_m,
             _ => self.final_rot_tol_rad,
         }
@@ -145,12 +153,14 @@ impl VerdictBounds {
 }
 
 /// What the plant knows of the task: the last `task/state` it read.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct TaskView {
     /// `codes::TaskPhase` of the running phase
     pub phase_kind: u32,
     /// commanded closed on the object, per finger
     pub grasp_closed: [bool; FINGERS],
+    /// the normal force the MLC commands, per finger, N (0: none)
+    pub normal_force_ref: [f64; FINGERS],
 }
 
 /// The loaded grasp's figures, as written in `plant-sim.json` (`null` where the grasp never
@@ -178,6 +188,14 @@ pub struct LoadedGraspFigures {
     pub min_friction_margin_rad: Option<f64>,
     /// least normal force of a closed finger's active contact, N
     pub min_normal_force_n: Option<f64>,
+    /// per finger, the mean normal force over the loaded grasp, N (`null` for a finger not
+    /// closed on the object)
+    pub mean_normal_force_n: [Option<f64>; FINGERS],
+    /// per finger, the MLC's normal force ref when the grasp loaded, N
+    pub normal_force_ref_n: [Option<f64>; FINGERS],
+    /// the largest |normal force - ref| / ref of a closed finger with a ref over the loaded
+    /// grasp (`null`: no ref was commanded)
+    pub max_normal_force_error: Option<f64>,
 }
 
 /// Follows the loaded grasp after every integration step.
@@ -200,6 +218,10 @@ pub struct LoadedGrasp {
     min_tension: [f64; FINGERS],
     min_margin: Option<f64>,
     min_normal: Option<f64>,
+    normal_sum: [f64; FINGERS],
+    normal_n: [u64; FINGERS],
+    normal_ref: [Option<f64>; FINGERS],
+    max_force_error: Option<f64>,
 }
 
 impl LoadedGrasp {
@@ -222,6 +244,10 @@ impl LoadedGrasp {
             min_tension: [f64::INFINITY; FINGERS],
             min_margin: None,
             min_normal: None,
+            normal_sum: [0.0; FINGERS],
+            normal_n: [0; FINGERS],
+            normal_ref: [None; FINGERS],
+            max_force_error: None,
         }
     }
 
@@ -246,6 +272,10 @@ impl LoadedGrasp {
                 }));
                 self.closed = task.grasp_closed;
                 self.start_s = Some(t);
+                self.normal_ref = std::array::from_fn(|i| {
+                    (task.grasp_closed[i] && task.normal_force_ref[i] > 0.0)
+                        .then_some(task.normal_force_ref[i])
+                });
                 self.slips_at_start = plant.contacts().map(|c| c.slips);
             } else if self.loaded() && !closed {
                 self.ended = true;
@@ -283,9 +313,24 @@ impl LoadedGrasp {
                 self.min_margin = Some(self.min_margin.map_or(c.margin, |m| m.min(c.margin)));
                 let n = normal_force(&object, &tips[i], &c.force);
                 self.min_normal = Some(self.min_normal.map_or(n, |m| m.min(n)));
+                self.normal_sum[i] += n;
+                self.normal_n[i] += 1;
             } else {
                 let since = *self.gap_since[i].get_or_insert(t);
                 self.max_gap = self.max_gap.max(t - since);
+            }
+            // against the ref the MLC commands now (a contact that is off has 0 N)
+            let reference = task.map_or(0.0, |v| v.normal_force_ref[i]);
+            if reference > 0.0 {
+                let n = if c.active {
+                    normal_force(&object, &tips[i], &c.force)
+                } else {
+                    0.0
+                };
+                let e = (n - reference).abs() / reference;
+                if e.is_nan() || self.max_force_error.is_none_or(|m| e > m) {
+                    self.max_force_error = Some(e);
+                }
             }
             let tension = plant.tendon_tensions(i);
             for f in &tension[..4] {
@@ -311,6 +356,12 @@ impl LoadedGrasp {
             }),
             min_friction_margin_rad: self.min_margin,
             min_normal_force_n: self.min_normal,
+            mean_normal_force_n: std::array::from_fn(|i| {
+                (self.closed[i] && self.normal_n[i] > 0)
+                    .then(|| self.normal_sum[i] / self.normal_n[i] as f64)
+            }),
+            normal_force_ref_n: self.normal_ref,
+            max_normal_force_error: self.max_force_error,
         }
     }
 }
@@ -428,6 +479,15 @@ pub fn judge(
             "rad",
         ),
     ];
+    // a grasp commanded by position only has no ref to be held to
+    if grasp.normal_force_ref_n.iter().any(Option::is_some) {
+        checks.push(at_most(
+            "normal_force",
+            grasp.max_normal_force_error,
+            bounds.max_normal_force_error,
+            "of the ref",
+        ));
+    }
     if bounds.final_pose {
         checks.push(at_most(
             "final_position",
@@ -476,6 +536,9 @@ mod tests {
             min_tension_t1_t4_n: [Some(2.8), Some(4.4), Some(4.3), None],
             min_friction_margin_rad: Some(0.05),
             min_normal_force_n: Some(0.5),
+            mean_normal_force_n: [Some(1.5), Some(0.75), Some(0.75), None],
+            normal_force_ref_n: [Some(1.48), Some(0.74), Some(0.74), None],
+            max_normal_force_error: Some(0.1),
         }
     }
 
@@ -551,6 +614,20 @@ mod tests {
                 "friction_margin"
             ]
         );
+    }
+
+    #[test]
+    fn a_normal_force_off_its_ref_fails_and_a_position_grasp_has_no_force_check() {
+        let b = VerdictBounds::default();
+        let mut g = held();
+        g.max_normal_force_error = Some(0.2);
+        let v = judge(&g, 0.001, 0.01, &b);
+        assert_eq!(failed_names(&v), vec!["normal_force"]);
+        g.normal_force_ref_n = [None; FINGERS];
+        g.max_normal_force_error = None;
+        let v = judge(&g, 0.001, 0.01, &b);
+        assert_eq!(v.result, "ok");
+        assert!(v.checks.iter().all(|c| c.name != "normal_force"));
     }
 
     #[test]

@@ -15,6 +15,7 @@ mod dynamic_law;
 mod hierarchy_closed_loop;
 mod llc_closed_loop;
 mod mlc_closed_loop;
+mod mlc_feedforward_split;
 mod no_allocation;
 mod pinv_regularized;
 mod pose_estimate;

@@ -140,7 +140,7 @@ proptest! {
         prop_assert!(worst <= 1.0, "with feed-forward: error above the exp bound: {}", worst);
 
         let thesis = MlcConfig {
-            feedforward: FeedForward { enabled: false, arm_share: None },
+            feedforward: FeedForward { enabled: false, ..FeedForward::default() },
             ..MlcConfig::default()
         };
         let mut without = Mlc::new(grasp, thesis).unwrap();

@@ -2,4 +2,5 @@
 
 mod common;
 mod crc;
+mod motion;
 mod report;
