@@ -5,9 +5,11 @@
 //! - approach / home: the arm alone; the palm goal p' follows a minimum-jerk pose path to the
 //!   pre-grasp pose (relative to the measured object) / to the initial palm pose; the hand
 //!   opens (fingertip refs to the open positions, palm frame).
-//! - close: p' held; fingertips 0-2 move (min-jerk, palm frame) to the contact points on the
-//!   surface; then the normal force refs of the grasp plan ([`crate::grasp_force`]) ramp in
-//!   along the inward normals, and llc-finger's force loop presses until its tendons say
+//! - close: p' held; fingertips 0-2 move (min-jerk, palm frame) to the contact points,
+//!   `grasp.touch_depth` inside the surface (each contact engages while its fingertip still
+//!   moves along the normal); then the normal force refs of the grasp plan
+//!   ([`crate::grasp_force`]) ramp from the touch's forces to the plan along the inward
+//!   normals, and llc-finger's force loop presses until its tendons say
 //!   the force is there; `grasp_closed` from here on; finger 3 stays open. Close ends when
 //!   every normal force is within `grasp.force_tol` of its ref.
 //! - manipulate / place: the grasp sigma_i is taken from the measured fingertips at the
@@ -184,6 +186,8 @@ pub struct Sequencer {
     tip_normal: [Vector3<f64>; 4],
     /// the measured normal forces of the last cycle
     normal_force: [f64; 4],
+    /// the normal forces the close's ramp starts from (those of the touch)
+    ramp_from: Option<[f64; GRASP_FINGERS]>,
 }
 
 impl Sequencer {
@@ -226,6 +230,7 @@ impl Sequencer {
             tip_force: [0.0; 4],
             tip_normal: [Vector3::zeros(); 4],
             normal_force: [0.0; 4],
+            ramp_from: None,
         })
     }
 
@@ -331,8 +336,19 @@ impl Sequencer {
                 } else {
                     0.0
                 };
+                // from the force the touch already gives to the plan
+                if pressing && self.ramp_from.is_none() {
+                    self.ramp_from = Some(std::array::from_fn(|i| {
+                        self.normal_force[i].clamp(0.0, self.grasp_force[i])
+                    }));
+                }
+                let from = self.ramp_from.unwrap_or([0.0; GRASP_FINGERS]);
                 for i in 0..GRASP_FINGERS {
-                    self.tip_force[i] = if press { r * self.grasp_force[i] } else { 0.0 };
+                    self.tip_force[i] = if pressing {
+                        from[i] + r * (self.grasp_force[i] - from[i])
+                    } else {
+                        0.0
+                    };
                 }
                 self.held_goal = goal;
                 self.tip_ref = tip_ref;
@@ -534,7 +550,8 @@ impl Sequencer {
         tau: f64,
     ) -> SeqOutput {
         let g = self.scheduler.gains_at(self.phase_t0 + tau);
-        let active = |i: usize| self.tip_force[i] > 0.0;
+        // the normal goes out from the close on (llc-finger holds its force tare from then)
+        let active = |i: usize| i < GRASP_FINGERS && self.grasp_closed[i];
         SeqOutput {
             palm_goal,
             palm_twist,
@@ -666,6 +683,7 @@ impl Sequencer {
     fn enter(&mut self, index: usize, t: f64, input: &SeqInput) {
         self.phase = index;
         self.phase_t0 = t;
+        self.ramp_from = None;
         let phase = self.task.phases[index].clone();
         self.records.push(PhaseRecord {
             name: phase.name().to_owned(),
@@ -700,10 +718,15 @@ impl Sequencer {
                 let open = self.task.open_tips();
                 // contact targets in the palm frame, from the palm as it is now
                 let o_in_p = input.palm.inverse() * self.task.object_pose();
-                let contacts = self.task.sigma_nominal();
+                // the fingertips touch `touch_depth` inside the surface, so that every contact
+                // engages while its fingertip still moves along the normal
+                let inward = self.task.inward_normals();
+                let sigma = self.task.sigma_nominal();
+                let depth = self.task.grasp.touch_depth;
+                let contacts: [Vector3<f64>; GRASP_FINGERS] =
+                    std::array::from_fn(|i| sigma[i] + inward[i] * depth);
                 let press = tips.contains(&TipTarget::Contact);
                 if press {
-                    let inward = self.task.inward_normals();
                     for i in 0..GRASP_FINGERS {
                         self.tip_normal[i] = o_in_p.rotation * inward[i];
                     }

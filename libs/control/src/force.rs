@@ -7,8 +7,9 @@
 //! force the fingertip applies is the least-squares solution [`tip_force`],
 //! `F = (J_L J_L^T + lambda^2 I)^-1 J_L tau`, with a small damping against a singular
 //! posture. Gravity on the phalanges, joint friction and the tendons' model error make
-//! `J_L^+T tau` read a force with the finger free; [`ForceLoop`] tares it before the grasp
-//! force is commanded.
+//! `J_L^+T tau` read a force with the finger free; [`ForceLoop`] tares it while no contact
+//! normal is given (the hand open) and holds the tare from the moment one is (the hand
+//! closing on the object, before it touches).
 //!
 //! The loop realises a normal force ref `N_ref` along the contact normal `n` (inward, palm
 //! frame) on a position-controlled finger: it moves the fingertip's position ref along `n` by
@@ -197,8 +198,8 @@ impl ForceLoop {
     /// One step of period `dt` (s) with the raw fingertip force `raw` (N, from
     /// [`tip_force`]), the inward contact normal `normal` (unit, or zero), the normal force
     /// ref `n_ref` (N) and where the fingertip is along the normal relative to its position
-    /// ref, `along` (m). Without a ref (`n_ref <= 0` or no normal) the offset is zero and
-    /// the tare follows the raw force; with one, the tare is held.
+    /// ref, `along` (m). Without a normal the tare follows the raw force; with one it is
+    /// held. Without a ref (`n_ref <= 0` or no normal) the offset is zero.
     pub fn step(
         &mut self,
         raw: &Vector3<f64>,
@@ -224,13 +225,16 @@ impl ForceLoop {
         };
         self.filtered = Some(filtered);
         let norm = normal.norm();
-        let active = n_ref.is_finite() && n_ref > 0.0 && (0.5..=1.5).contains(&norm);
-        if !active {
+        let closing = (0.5..=1.5).contains(&norm);
+        let active = n_ref.is_finite() && n_ref > 0.0 && closing;
+        if !closing || self.tare.is_none() {
             let b = (dt / (c.tare_s + dt)).min(1.0);
             self.tare = Some(match self.tare {
                 Some(t) => t + (filtered - t) * b,
                 None => filtered,
             });
+        }
+        if !active {
             self.squeeze = 0.0;
         }
         let force = filtered - self.tare.unwrap_or_else(Vector3::zeros);
@@ -264,7 +268,12 @@ mod tests {
         let bias = Vector3::new(0.1, -0.05, 0.2);
         let n = Vector3::y();
         for _ in 0..1000 {
-            f.step(&bias, &n, 0.0, 0.0, 2e-3);
+            f.step(&bias, &Vector3::zeros(), 0.0, 0.0, 2e-3);
+        }
+        // closing (a normal, no force yet): a touch is not tared away
+        for _ in 0..1000 {
+            let out = f.step(&(bias + n * 0.2), &n, 0.0, 0.0, 2e-3);
+            assert_eq!(out.squeeze, 0.0);
         }
         let out = f.step(&(bias + n * 0.5), &n, 1.0, 0.0, 2e-3);
         // the first active step sees part of the step through the filter

@@ -76,6 +76,8 @@ pub struct Bounds {
     pub force_tol: Range,
     /// the open hand's clearance from the contacts
     pub open_clearance: Range,
+    /// how far inside the surface the closing fingertips aim
+    pub touch_depth: Range,
     /// support block edge
     pub support_size: Range,
     /// distance of an object or support centre from the origin of frame 0 (the PUMA 260
@@ -117,6 +119,7 @@ pub const BOUNDS: Bounds = Bounds {
     force_ramp: Range::above(0.0, 10.0, "s"),
     force_tol: Range::above(0.0, 0.5, ""),
     open_clearance: Range::closed(0.0, 0.1, "m"),
+    touch_depth: Range::closed(0.0, 0.002, "m"),
     support_size: Range::closed(0.005, 2.0, "m"),
     reach: Range::closed(0.0, 2.0, "m"),
     hand: Range::closed(0.0, 0.5, "m"),
@@ -168,6 +171,7 @@ impl Task {
         self.within(top, "grasp.min_force", g.min_force, BOUNDS.min_force)?;
         self.within(top, "grasp.force_ramp", g.force_ramp, BOUNDS.force_ramp)?;
         self.within(top, "grasp.force_tol", g.force_tol, BOUNDS.force_tol)?;
+        self.within(top, "grasp.touch_depth", g.touch_depth, BOUNDS.touch_depth)?;
         self.within(
             top,
             "hand.open_clearance",

@@ -151,6 +151,13 @@ pub struct GraspSpec {
     /// the close phase ends when every normal force is within this fraction of its ref
     #[serde(default = "default_force_tol")]
     pub force_tol: f64,
+    /// how far inside the surface the closing fingertips aim before the force takes over, m
+    #[serde(default = "default_touch_depth")]
+    pub touch_depth: f64,
+}
+
+fn default_touch_depth() -> f64 {
+    3e-4
 }
 
 fn default_min_force() -> f64 {

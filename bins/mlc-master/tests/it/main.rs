@@ -4,6 +4,7 @@
 
 mod arm_reach;
 mod common;
+mod grasp_force;
 mod process_cycle;
 mod reachability;
 mod sequencer_loop;
