@@ -2,8 +2,9 @@
 //! (2.108)-(2.119), with engagement, release, friction-cone monitoring and slip.
 //!
 //! While engaged, a contact ties the fingertip contact point `P_f` to a point `P_o` fixed on
-//! the object (body-frame `sigma`, chosen at engagement as the point of the box surface
-//! closest to the fingertip, and then kept, as the thesis requires). The force on the finger
+//! the object (body-frame `sigma`, chosen at engagement as the point of the object's surface
+//! closest to the fingertip, through its shape (`object::Shape::surface_point`), and then
+//! kept, as the thesis requires). The force on the finger
 //! is (2.108) `F = k (P_o - P_f) + b v_{P_o/p_f}` with the relative velocity of (2.113); the
 //! finger feels it through `m_c = J_L^T F` (2.117), the object gets `-F` (2.118) at `P_o`,
 //! i.e. the wrench `J_b^T F^(o)` of (2.119).
@@ -22,7 +23,7 @@
 
 use nalgebra::Vector3;
 
-use crate::object::RigidBox;
+use crate::object::RigidObject;
 
 /// Constants of the fingertip contact model.
 #[derive(Debug, Clone, PartialEq)]
@@ -74,7 +75,7 @@ pub struct TipContact {
 }
 
 /// (2.113): velocity of P_o relative to the fingertip frame, all in world.
-pub fn relative_velocity(body: &RigidBox, p_o: &Vector3<f64>, tip: &TipState) -> Vector3<f64> {
+pub fn relative_velocity(body: &RigidObject, p_o: &Vector3<f64>, tip: &TipState) -> Vector3<f64> {
     let r_o_b = p_o - body.x; // (2.115): R sigma
     let r_o_f = p_o - tip.p;
     body.v - tip.v + body.omega().cross(&r_o_b) - tip.w.cross(&r_o_f)
@@ -83,7 +84,7 @@ pub fn relative_velocity(body: &RigidBox, p_o: &Vector3<f64>, tip: &TipState) ->
 /// (2.108): the contact force on the finger.
 pub fn contact_force(
     params: &TipContactParams,
-    body: &RigidBox,
+    body: &RigidObject,
     p_o: &Vector3<f64>,
     tip: &TipState,
 ) -> Vector3<f64> {
@@ -122,11 +123,12 @@ impl TipContact {
         &mut self,
         params: &TipContactParams,
         open: bool,
-        body: &mut RigidBox,
+        body: &mut RigidObject,
         tip: &TipState,
     ) -> Vector3<f64> {
         let local = body.rot.inverse_transform_vector(&(tip.p - body.x));
-        let (closest, normal, dist) = body.surface_point(&local);
+        let sp = body.surface_point(&local);
+        let (closest, normal, dist) = (sp.point, sp.normal, sp.distance);
         if dist > params.capture {
             self.must_leave = false;
         }
@@ -187,14 +189,19 @@ mod tests {
     use super::*;
     use nalgebra::UnitQuaternion;
 
-    fn body() -> RigidBox {
+    fn body() -> RigidObject {
         let path =
             std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/thesis.toml");
         let s = crate::scene::Scene::load(&path).expect("scene");
-        let mut b = RigidBox::from_scene(&s);
+        let mut b = RigidObject::from_scene(&s);
         b.x = Vector3::zeros();
         b.rot = UnitQuaternion::identity();
         b
+    }
+
+    /// The thesis box's half edge along x.
+    fn half_x(b: &RigidObject) -> f64 {
+        b.shape.half_extent(&Vector3::x())
     }
 
     fn params() -> TipContactParams {
@@ -221,7 +228,7 @@ mod tests {
         b.v = Vector3::new(0.1, -0.2, 0.3);
         b.l = Vector3::new(1e-3, 2e-4, -5e-4);
         let w = b.omega();
-        let p_o = b.point(&Vector3::new(b.half.x, 0.01, -0.02));
+        let p_o = b.point(&Vector3::new(half_x(&b), 0.01, -0.02));
         let p_f = p_o + Vector3::new(0.003, 0.0, 0.001);
         let tip = TipState {
             p: p_f,
@@ -235,7 +242,7 @@ mod tests {
     fn pressing_engages_pushes_and_stays_in_the_cone() {
         let mut b = body();
         let mut c = TipContact::default();
-        let h = b.half.x;
+        let h = half_x(&b);
         // far away: nothing
         assert_eq!(
             c.update(
@@ -276,7 +283,7 @@ mod tests {
     fn tangential_force_beyond_the_cone_is_a_slip() {
         let mut b = body();
         let mut c = TipContact::default();
-        let h = b.half.x;
+        let h = half_x(&b);
         c.update(
             &params(),
             false,
@@ -308,7 +315,7 @@ mod tests {
     fn pulling_loses_the_contact_and_counts_a_slip() {
         let mut b = body();
         let mut c = TipContact::default();
-        let h = b.half.x;
+        let h = half_x(&b);
         c.update(
             &params(),
             false,

@@ -12,9 +12,10 @@
 //! hand-arm tree, the four fingers in SIMD lanes: what the plant runs), [`fast_tree`] (the
 //! same for any revolute tree, the reference it is tested against),
 //! [`finger`] (motors and tendons, (4.60)-(4.65)), `lanes` (the four fingers' lane algebra
-//! and the choice of its AVX2 or portable copy), [`servo`] (the PUMA velocity servo),
-//! [`object`] (the box (2.9), table and support), [`contact`] (fingertip contacts,
-//! (2.108)-(2.119)), [`scene`] (scene files), [`noise`] (seeded sensor noise), [`process`]
+//! and the choice of its AVX2 or portable copy), [`servo`] (the PUMA velocity servo and its
+//! joint speed limits), [`object`] (the rigid object (2.9) with its shape, box, cylinder or
+//! sphere, one module each; the table and the solid support block it touches),
+//! [`contact`] (fingertip contacts on any shape, (2.108)-(2.119)), [`scene`] (scene files), [`noise`] (seeded sensor noise), [`process`]
 //! (the `plant-sim` process: command line, topics, both clock modes, watchdogs,
 //! `plant-sim.json`, one module each).
 

@@ -1,17 +1,18 @@
-//! The whole plant: arm + hand tree, finger drives, arm servo, box, table and support, and
-//! the fingertip contacts between them, advanced in fixed steps.
+//! The whole plant: arm + hand tree, finger drives, arm servo, the object, table and
+//! support, and the fingertip contacts between them, advanced in fixed steps.
 //!
 //! One step (all forces from the state at the start of the step, then symplectic Euler):
 //! 1. the arm servo, at its own rate: gravity torques `g(q)` (RNEA with qd = qdd = 0) as
-//!    feed-forward, PI on the velocity error, torque held until the next servo cycle;
+//!    feed-forward, PI on the velocity error, the URDF joint speed limits enforced (see
+//!    `servo`), torque held until the next servo cycle;
 //! 2. tendon tensions (4.65) and their joint torques `-A^T f` for each finger;
 //! 3. fingertip kinematics in world: `P_f` (2.109), `v_Pf = J_L qd` (2.114),
 //!    `w_pf = J_A qd` (2.116), with `J` over the arm and that finger's joints;
 //! 4. fingertip contacts (2.108)-(2.113), their joint torques `m_c = J_L^T F` (2.117) on the
-//!    arm *and* finger joints, and `-F` on the box (2.118)-(2.119);
-//! 5. box corner contacts with table and support;
+//!    arm *and* finger joints, and `-F` on the object (2.118)-(2.119);
+//! 5. the object's contacts with the table and the support block (see `object`);
 //! 6. motors (implicit in their speed terms, see `finger`), with the tendon load `B^T f`;
-//! 7. the tree (2.14) and the box (2.9) integrated (see `dynamics` and `object`).
+//! 7. the tree (2.14) and the object (2.9) integrated (see `dynamics` and `object`).
 //!
 //! What depends on the state alone (the gravity torques of 1., the body poses, `M` with the
 //! implicit terms factorized, the bias of (2.14)) is [`Plant::prepare_step`]: a lockstep
@@ -34,7 +35,7 @@ use crate::dynamics::{Dynamics, JointParams, JointSpace};
 use crate::finger::{DriveLanes, FingerDrive, MotorParams, TendonParams};
 use crate::hand_tree::HandTree;
 use crate::noise::{SplitMix64, measure};
-use crate::object::{Ground, RigidBox};
+use crate::object::{Ground, RigidObject};
 use crate::scene::{Scene, SensorConfig};
 use crate::servo::ArmServo;
 
@@ -178,7 +179,7 @@ pub struct Plant {
     drives: [FingerDrive; 4],
     /// the four drives in lanes (their state stays in `drives`)
     drive_lanes: DriveLanes,
-    object: RigidBox,
+    object: RigidObject,
     ground: Ground,
     tips: [TipContact; 4],
     tip_params: TipContactParams,
@@ -319,6 +320,7 @@ impl Plant {
         let gravity = Vector3::from(scene.sim.gravity);
         let steps_per_tick = u64::from(scene.steps_per_tick());
         let servo_every = u64::from(scene.sim.rate_hz / scene.arm.servo.rate_hz);
+        let velocity_limits = std::array::from_fn(|j| kin.arm.limits()[j].velocity);
         let mut plant = Plant {
             dt,
             steps: 0,
@@ -330,13 +332,13 @@ impl Plant {
             kin,
             dynamics,
             joints,
-            servo: ArmServo::new(scene.arm.servo.clone()),
+            servo: ArmServo::new(scene.arm.servo.clone(), velocity_limits),
             gravity_torque: DVector::zeros(DOF),
             zeros: DVector::zeros(DOF),
             tau: DVector::zeros(DOF),
             drive_lanes: DriveLanes::new(&drives),
             drives,
-            object: RigidBox::from_scene(scene),
+            object: RigidObject::from_scene(scene),
             ground: Ground::from_scene(scene),
             tips: Default::default(),
             tip_params: TipContactParams {
@@ -562,7 +564,7 @@ impl Plant {
                 }
             }
         }
-        // 5. box on table and support
+        // 5. the object on table and support
         self.ground.apply_contacts(&mut self.object);
         // 6. motors, against the tendon forces of the current state
         self.drive_lanes.step_motors(
@@ -571,7 +573,7 @@ impl Plant {
             &self.joints.q.as_slice()[6..],
             dt,
         );
-        // 7. tree and box
+        // 7. tree and object
         self.joints
             .integrate(&self.dynamics, self.tau.as_slice(), dt);
         self.prepared = false;
@@ -668,14 +670,19 @@ impl Plant {
         (self.servo.torque, self.servo.saturations)
     }
 
-    /// The box.
-    pub fn object(&self) -> &RigidBox {
+    /// The object.
+    pub fn object(&self) -> &RigidObject {
         &self.object
     }
 
-    /// The box, to place it (tests, scenarios).
-    pub fn object_mut(&mut self) -> &mut RigidBox {
+    /// The object, to place it (tests, scenarios).
+    pub fn object_mut(&mut self) -> &mut RigidObject {
         &mut self.object
+    }
+
+    /// The table and the support block the object rests on.
+    pub fn ground(&self) -> &Ground {
+        &self.ground
     }
 
     /// Fingertip contact-point positions of the last step, world, m.
@@ -730,8 +737,9 @@ impl Plant {
     }
 
     /// Mechanical energy, J: tree kinetic and potential energy, motor kinetic energy, tendon
-    /// and stop elastic energy, box kinetic and potential energy (fingertip contact springs
-    /// are not included). Allocates (diagnostics and tests only).
+    /// and stop elastic energy, object kinetic and potential energy and the elastic energy
+    /// of its contacts with the table and the support (fingertip contact springs are not
+    /// included). Allocates (diagnostics and tests only).
     pub fn energy(&mut self) -> f64 {
         let mut e = self.joints.kinetic_energy(&mut self.dynamics)
             + self
@@ -745,6 +753,6 @@ impl Plant {
             e += p.stop_energy(self.joints.q[j]);
         }
         e += self.object.kinetic_energy() - self.object.mass * self.gravity.dot(&self.object.x);
-        e
+        e + self.ground.elastic_energy(&self.object)
     }
 }

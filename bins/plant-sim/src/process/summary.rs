@@ -7,7 +7,7 @@
 
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
 use super::verdict::{LoadedGrasp, LoadedGraspFigures, TruthVerdict, VerdictBounds, judge};
@@ -68,13 +68,15 @@ pub struct RunSummary {
 }
 
 /// Where the task should leave the object: resting centred on the top face of the support
-/// block, its initial orientation (scene `object.rpy`) turned by the support's yaw.
+/// block, its initial orientation (scene `object.rpy`) turned by the support's yaw, its
+/// center of mass the shape's half extent along world z above the face.
 pub fn support_target(scene: &Scene) -> Isometry3<f64> {
     let s = &scene.support;
     let o = &scene.object;
     let yaw = UnitQuaternion::from_euler_angles(0.0, 0.0, s.yaw);
     let rest = UnitQuaternion::from_euler_angles(o.rpy[0], o.rpy[1], o.rpy[2]);
-    let z = s.position[2] + 0.5 * s.size[2] + 0.5 * o.size[2];
+    let up = rest.inverse_transform_vector(&Vector3::z());
+    let z = s.position[2] + 0.5 * s.size[2] + scene.object_shape().half_extent(&up);
     Isometry3::from_parts(
         Translation3::new(s.position[0], s.position[1], z),
         yaw * rest,
@@ -185,10 +187,18 @@ mod tests {
         let s = &scene.support;
         assert_eq!(t.translation.x, s.position[0]);
         assert_eq!(t.translation.y, s.position[1]);
-        let bottom = t.translation.z - 0.5 * scene.object.size[2];
+        let bottom = t.translation.z - 0.5 * scene.object.size.expect("a box")[2];
         assert!((bottom - (s.position[2] + 0.5 * s.size[2])).abs() < 1e-15);
         assert!((t.rotation.angle() - 0.5).abs() < 1e-12);
         assert!((t.rotation.axis().unwrap().z - 1.0).abs() < 1e-12);
+        // a cylinder lying on its side rests on its radius
+        scene.object.shape = crate::scene::ShapeKind::Cylinder;
+        scene.object.size = None;
+        (scene.object.radius, scene.object.height) = (Some(0.02), Some(0.1));
+        scene.object.rpy = [std::f64::consts::FRAC_PI_2, 0.0, 0.0];
+        let t = support_target(&scene);
+        let bottom = t.translation.z - 0.02;
+        assert!((bottom - (scene.support.position[2] + 0.5 * scene.support.size[2])).abs() < 1e-15);
     }
 
     #[test]

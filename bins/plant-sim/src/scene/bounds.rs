@@ -13,7 +13,7 @@ use handarm_dims::FINGERS;
 use nalgebra::Vector3;
 
 use super::stability::Spring;
-use super::{FrictionConfig, Scene};
+use super::{FrictionConfig, ObjectConfig, Scene, ShapeKind};
 use crate::PlantError;
 
 /// The plausible range of one scene field: what a tabletop cell with a PUMA 260 carrying
@@ -105,12 +105,16 @@ pub const SCENE_BOUNDS: &[Bound] = &[
         "implicit in the step (stable at any value); more would glue a phalanx to its stop"),
     bound!("object.size", [0.005, 0.5] "m",
         "a box the hand can grasp: 5 mm between two fingertips up to 0.5 m, twice the hand's span"),
+    bound!("object.radius", [0.005, 0.3] "m",
+        "a cylinder or ball the hand can grasp: 5 mm up to a 0.6 m diameter, past twice the hand's span"),
+    bound!("object.height", [0.005, 0.5] "m",
+        "a cylinder the hand can grasp: like a box's edge, 5 mm up to 0.5 m"),
     bound!("object.mass", [0.001, 5] "kg",
         "1 g up to 5 kg, twice the arm's 2-3 kg payload: beyond it no grasp lifts it"),
     bound!("object.density", [10, 25000] "kg/m^3",
         "expanded foam (about 10) up to osmium (22600); the mass it gives must fit object.mass's range"),
     bound!("object.inertia", [1e-10, 1] "kg m^2",
-        "the moments of 1 g in a 5 mm box up to 5 kg at the corners of a 0.5 m box; each also at most the box's mass at its corners"),
+        "the moments of 1 g in a 5 mm box up to 5 kg at the corners of a 0.5 m box; each also at most the object's mass at the points of its shape farthest from the axis"),
     bound!("object.mu", [0, 2] "",
         "ice (about 0) up to rubber on rubber (1-2)"),
     bound!("object.position", [-5, 5] "m",
@@ -294,7 +298,7 @@ impl Scene {
         c.one("hand.stops.damping", h.stops.damping)?;
 
         let o = &self.object;
-        c.each("object.size", &o.size)?;
+        check_shape(c, o)?;
         match (o.mass, o.density) {
             (Some(m), None) => c.one("object.mass", m)?,
             (None, Some(d)) => {
@@ -336,21 +340,24 @@ impl Scene {
                     "violates the triangle inequality of a rigid body",
                 ));
             }
-            // no body inside the box has more inertia than its mass at the box's corners
+            // no body inside the shape has more inertia than its mass at the shape's
+            // points farthest from the axis
             let m = self.object_mass();
-            let hs = Vector3::from(o.size) * 0.5;
+            let shape = self.object_shape();
             for k in 0..3 {
-                let most = m * (hs.norm_squared() - hs[k] * hs[k]);
+                let most = m * shape.max_axis_distance_squared(k);
                 if i[k] > most {
                     return Err(c.fail(
                         &format!("object.inertia[{k}]"),
                         format!(
-                            "{} kg m^2 (at most {} kg m^2 for {} kg in this box)",
+                            "{} kg m^2 (at most {} kg m^2 for {} kg in this {})",
                             num(i[k]),
                             num(most),
-                            num(m)
+                            num(m),
+                            o.shape.name()
                         ),
-                        "must be at most the moment of the object's mass at the corners of its box",
+                        "must be at most the moment of the object's mass at the points of its \
+                         shape farthest from the axis",
                     ));
                 }
             }
@@ -380,6 +387,11 @@ impl Scene {
         c.one("sensors.motor_velocity_noise", n.motor_velocity_noise)?;
 
         let what = format!("the {} kg object", num(self.object_mass()));
+        let resting = match self.object.shape {
+            ShapeKind::Box => "resting on a face",
+            ShapeKind::Cylinder => "standing on a cap",
+            ShapeKind::Sphere => "resting on a point",
+        };
         c.step(
             &Spring::contact(
                 "contact.ground_stiffness",
@@ -388,7 +400,7 @@ impl Scene {
                 k.ground_damping,
             ),
             &self.ground_step_load(),
-            &format!("{what} resting on a face"),
+            &format!("{what} {resting}"),
             s.rate_hz,
         )?;
         c.step(
@@ -397,6 +409,82 @@ impl Scene {
             &format!("{what} held by {FINGERS} fingertips"),
             s.rate_hz,
         )
+    }
+}
+
+/// The object's dimensions: those of its shape, each within its bound, and no other.
+fn check_shape(c: &Checker<'_>, o: &ObjectConfig) -> Result<(), PlantError> {
+    let missing = |field: &str, reason: &'static str| c.fail(field, "missing".into(), reason);
+    let foreign = |field: &str, value: String, reason: &'static str| c.fail(field, value, reason);
+    match o.shape {
+        ShapeKind::Box => {
+            if let Some(r) = o.radius {
+                return Err(foreign(
+                    "object.radius",
+                    format!("{} m", num(r)),
+                    "does not belong to shape = \"box\": a box takes size = [x, y, z]",
+                ));
+            }
+            if let Some(h) = o.height {
+                return Err(foreign(
+                    "object.height",
+                    format!("{} m", num(h)),
+                    "does not belong to shape = \"box\": a box takes size = [x, y, z]",
+                ));
+            }
+            let size = o.size.ok_or_else(|| {
+                missing(
+                    "object.size",
+                    "shape = \"box\" needs size = [x, y, z] (m); radius and height are for \
+                     shape = \"cylinder\" or \"sphere\"",
+                )
+            })?;
+            c.each("object.size", &size)
+        }
+        ShapeKind::Cylinder => {
+            if let Some(s) = o.size {
+                return Err(foreign(
+                    "object.size",
+                    format!("{s:?} m"),
+                    "does not belong to shape = \"cylinder\": a cylinder takes radius and \
+                     height",
+                ));
+            }
+            let r = o.radius.ok_or_else(|| {
+                missing(
+                    "object.radius",
+                    "shape = \"cylinder\" needs radius and height (m)",
+                )
+            })?;
+            let h = o.height.ok_or_else(|| {
+                missing(
+                    "object.height",
+                    "shape = \"cylinder\" needs radius and height (m)",
+                )
+            })?;
+            c.one("object.radius", r)?;
+            c.one("object.height", h)
+        }
+        ShapeKind::Sphere => {
+            if let Some(s) = o.size {
+                return Err(foreign(
+                    "object.size",
+                    format!("{s:?} m"),
+                    "does not belong to shape = \"sphere\": a sphere takes radius only",
+                ));
+            }
+            if let Some(h) = o.height {
+                return Err(foreign(
+                    "object.height",
+                    format!("{} m", num(h)),
+                    "does not belong to shape = \"sphere\": a sphere takes radius only",
+                ));
+            }
+            let r = o
+                .radius
+                .ok_or_else(|| missing("object.radius", "shape = \"sphere\" needs radius (m)"))?;
+            c.one("object.radius", r)
+        }
     }
 }
 
@@ -461,6 +549,67 @@ mod tests {
     }
 
     #[test]
+    fn a_dimension_of_another_shape_or_a_missing_one_is_refused_naming_it() {
+        let size = "size = [0.06, 0.06, 0.06]";
+        let cases = [
+            // (replacement of the box's size line, field, words of the reason)
+            (
+                "size = [0.06, 0.06, 0.06]\nradius = 0.03",
+                "object.radius",
+                "shape = \"box\"",
+            ),
+            ("height = 0.06", "object.height", "shape = \"box\""),
+            ("", "object.size", "needs size"),
+            (
+                "shape = \"sphere\"\nradius = 0.03\nheight = 0.06",
+                "object.height",
+                "radius only",
+            ),
+            (
+                "shape = \"sphere\"\nradius = 0.03\nsize = [0.06, 0.06, 0.06]",
+                "object.size",
+                "radius only",
+            ),
+            ("shape = \"sphere\"", "object.radius", "needs radius"),
+            (
+                "shape = \"cylinder\"\nradius = 0.03",
+                "object.height",
+                "radius and height",
+            ),
+            (
+                "shape = \"cylinder\"\nradius = 0.5\nheight = 0.06",
+                "object.radius",
+                "[0.005, 0.3] m",
+            ),
+            (
+                "shape = \"cylinder\"\nradius = 0.03\nheight = 0.001",
+                "object.height",
+                "[0.005, 0.5] m",
+            ),
+        ];
+        for (to, field, words) in cases {
+            let e = replace_err(size, to);
+            assert_eq!(field_of(&e), field, "{to}: {e}");
+            let text = e.to_string();
+            assert!(
+                text.contains("scene t") && text.contains(words),
+                "{to}: {text}"
+            );
+        }
+        // an unknown shape is a parse error naming the shape field
+        let text = thesis_text().replacen(size, "shape = \"cone\"", 1);
+        match Scene::from_toml_str(&text, "t") {
+            Err(PlantError::SceneParse { message, .. }) => {
+                assert!(
+                    message.contains("cone") && message.contains("sphere"),
+                    "{message}"
+                )
+            }
+            other => panic!("expected a parse error, got {other:?}"),
+        }
+    }
+
+    #[test]
     fn validation_checks_every_bound_of_the_table_and_only_those() {
         // the thesis scene, once with an explicit inertia and a density instead of the mass
         let text = thesis_text().replacen(
@@ -468,8 +617,12 @@ mod tests {
             "density = 400.0\ninertia = [6.0e-5, 6.0e-5, 6.0e-5]",
             1,
         );
+        let cylinder = std::fs::read_to_string(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/cylinder.toml"),
+        )
+        .expect("scenes/cylinder.toml");
         let mut used = Vec::new();
-        for t in [thesis_text(), text] {
+        for t in [thesis_text(), text, cylinder] {
             let s = Scene::from_toml_str(&t, "t").expect("valid");
             let c = Checker::new("t");
             s.validate_with(&c).expect("valid");

@@ -17,9 +17,11 @@
 
 use std::path::Path;
 
+use nalgebra::Vector3;
 use serde::Deserialize;
 
 use crate::PlantError;
+use crate::object::Shape;
 
 mod bounds;
 mod stability;
@@ -38,7 +40,7 @@ pub struct Scene {
     pub arm: ArmConfig,
     /// hand initial state and joint friction
     pub hand: HandConfig,
-    /// the manipulated box
+    /// the manipulated object
     pub object: ObjectConfig,
     /// the table top
     pub table: TableConfig,
@@ -171,17 +173,50 @@ pub struct HandConfig {
     pub stops: StopConfig,
 }
 
-/// The manipulated rigid box.
+/// Which shape the object has (`object.shape`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ShapeKind {
+    /// a box of edge lengths `object.size`
+    #[default]
+    Box,
+    /// a solid cylinder of `object.radius` and `object.height`, its axis along body z
+    Cylinder,
+    /// a ball of `object.radius`
+    Sphere,
+}
+
+impl ShapeKind {
+    /// The name as a scene file writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            ShapeKind::Box => "box",
+            ShapeKind::Cylinder => "cylinder",
+            ShapeKind::Sphere => "sphere",
+        }
+    }
+}
+
+/// The manipulated rigid object: a box (`size`), a cylinder (`radius`, `height`) or a
+/// sphere (`radius`); a field of another shape is refused.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObjectConfig {
-    /// edge lengths along the body axes, m
-    pub size: [f64; 3],
+    /// the shape, `"box"` (default), `"cylinder"` or `"sphere"`
+    #[serde(default)]
+    pub shape: ShapeKind,
+    /// a box's edge lengths along the body axes, m
+    pub size: Option<[f64; 3]>,
+    /// a cylinder's or a sphere's radius, m
+    pub radius: Option<f64>,
+    /// a cylinder's height along its axis (body z), m
+    pub height: Option<f64>,
     /// mass, kg (give exactly one of `mass` and `density`)
     pub mass: Option<f64>,
     /// density, kg/m^3 (give exactly one of `mass` and `density`)
     pub density: Option<f64>,
-    /// principal inertia about the center of mass, body axes, kg m^2; default: uniform box
+    /// principal inertia about the center of mass, body axes, kg m^2; default: the shape
+    /// filled uniformly
     pub inertia: Option<[f64; 3]>,
     /// friction coefficient against table, support and fingertips
     pub mu: f64,
@@ -200,7 +235,8 @@ pub struct TableConfig {
     pub height: f64,
 }
 
-/// The support block: a box lying on the table; its top face is a contact surface.
+/// The support block: a solid box lying on the table (its faces and top edges are contact
+/// surfaces).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SupportConfig {
@@ -217,13 +253,14 @@ pub struct SupportConfig {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ContactConfig {
-    /// normal stiffness of one box corner against table or support, N/m
+    /// normal stiffness of one object contact point (a box corner, ...) against table or
+    /// support, N/m
     #[serde(default = "default_ground_k")]
     pub ground_stiffness: f64,
-    /// normal damping of one corner, N s/m
+    /// normal damping of one contact point, N s/m
     #[serde(default = "default_ground_b")]
     pub ground_damping: f64,
-    /// regularization velocity of the corner Coulomb friction, m/s
+    /// regularization velocity of the contact points' Coulomb friction, m/s
     #[serde(default = "default_slip_velocity")]
     pub slip_velocity: f64,
     /// fingertip spring constant k of (2.108), N/m
@@ -349,22 +386,38 @@ impl Scene {
     /// Object mass, kg (from `mass` or `density` times volume).
     pub fn object_mass(&self) -> f64 {
         let o = &self.object;
-        o.mass
-            .unwrap_or_else(|| o.density.unwrap_or(0.0) * o.size[0] * o.size[1] * o.size[2])
+        o.mass.unwrap_or_else(|| {
+            let d = o.density.unwrap_or(0.0);
+            match (o.shape, o.size) {
+                (ShapeKind::Box, Some(size)) => d * size[0] * size[1] * size[2],
+                _ => d * self.object_shape().volume(),
+            }
+        })
     }
 
-    /// Object principal inertia about the center of mass, body axes, kg m^2.
+    /// Object principal inertia about the center of mass, body axes, kg m^2 (`inertia`, or
+    /// the shape filled uniformly).
     pub fn object_inertia(&self) -> [f64; 3] {
         let o = &self.object;
-        o.inertia.unwrap_or_else(|| {
-            let m = self.object_mass();
-            let [a, b, c] = o.size;
-            [
-                m * (b * b + c * c) / 12.0,
-                m * (a * a + c * c) / 12.0,
-                m * (a * a + b * b) / 12.0,
-            ]
-        })
+        o.inertia
+            .unwrap_or_else(|| self.object_shape().inertia(self.object_mass()).into())
+    }
+
+    /// The object's shape (of a validated scene: a missing dimension reads as zero).
+    pub fn object_shape(&self) -> Shape {
+        let o = &self.object;
+        match o.shape {
+            ShapeKind::Box => Shape::Box {
+                half: Vector3::from(o.size.unwrap_or([0.0; 3])) * 0.5,
+            },
+            ShapeKind::Cylinder => Shape::Cylinder {
+                radius: o.radius.unwrap_or(0.0),
+                half_height: 0.5 * o.height.unwrap_or(0.0),
+            },
+            ShapeKind::Sphere => Shape::Sphere {
+                radius: o.radius.unwrap_or(0.0),
+            },
+        }
     }
 
     /// Integration step, s.
@@ -429,7 +482,7 @@ mod tests {
         let text = thesis_text().replacen(&mass_line(), "density = 1000.0", 1);
         let s = Scene::from_toml_str(&text, "t").expect("valid");
         let m = s.object_mass();
-        let [a, b, c] = s.object.size;
+        let [a, b, c] = s.object.size.expect("a box");
         assert!((m - 1000.0 * a * b * c).abs() < 1e-12);
         if s.object.inertia.is_none() {
             let i = s.object_inertia();

@@ -5,13 +5,14 @@
 //! `(x, dt v)` by a matrix of trace `2 - a^2 - b` and determinant `1 - b` (`a = omega dt`,
 //! `b = c dt / m`): it is stable while `b < 2` and `a^2 + 2 b < 4`. The scene keeps
 //! [`MAX_OMEGA_DT`] and [`MAX_DAMPING_DT`] against the stiffest and most damped mode of each
-//! contact: the box on its corners ([`Scene::ground_step_load`]), the fingertips on the box
+//! contact: the object on its contact points ([`Scene::ground_step_load`]: a box's corners,
+//! a cylinder's rim points, ...), the fingertips on the object
 //! ([`Scene::fingertip_step_load`]; with the robot, the fingertips' own mobility too) and,
 //! with the robot, the joint stops at the initial posture ([`Scene::validate_with_robot`];
 //! their dampers are implicit in the step and stable at any value). The regularized
-//! Coulomb friction of the corners is not checked: its slope `mu N / v_s` acts as a damper,
-//! but its force never exceeds `mu N`, so a slope too steep for the step chatters within
-//! the slip velocity instead of diverging.
+//! Coulomb friction of the contact points is not checked: its slope `mu N / v_s` acts as a
+//! damper, and the plant holds that slope within what the step keeps stable
+//! (`object::Ground::apply_contacts`), whatever the scene.
 //!
 //! Apart from the ranges (`bounds`) because a range is a property of one field, while a
 //! step load combines a stiffness, a damping, the object's mass and inertia, the step and,
@@ -61,9 +62,6 @@ impl StepLoad {
         }
     }
 }
-
-/// Number of box corners that touch a plane at once (the box resting flat on a face).
-const CORNERS_ON_A_FACE: f64 = 4.0;
 
 /// `v > 0` rounded down to 4 significant digits (a largest allowed value as an error gives
 /// it: never above the true one).
@@ -158,42 +156,39 @@ impl Spring {
 }
 
 impl Scene {
-    /// The box's corner contacts against the step: the box resting flat on a face, its four
-    /// corners in parallel (the most corners a plane touches at once). Its modes are the
-    /// bounce, `omega^2 = 4 k / m`, and the rocking about each in-face axis i,
-    /// `omega^2 = 4 k h_j^2 / I_i` (`h_j` the half edge across it); the same with the
-    /// damper `c` for `c dt / m`.
+    /// The object's contacts with the table and the support against the step: the object
+    /// resting on the most contact points a plane touches at once, in parallel, on the
+    /// largest mobility of one of them
+    /// ([`Shape::resting_contacts`](crate::object::Shape::resting_contacts): a box flat on
+    /// a face, its 4 corners, with the bounce `omega^2 = 4 k / m` and the rocking about
+    /// each body axis i, `omega^2 = 4 k h_j^2 / I_i`, `h_j` the half edge across it; a
+    /// cylinder on a cap or its side; a sphere on its point); the same with the damper `c`
+    /// for `c dt / m`.
     pub fn ground_step_load(&self) -> StepLoad {
         let m = self.object_mass();
-        let inertia = self.object_inertia();
-        let h = Vector3::from(self.object.size) * 0.5;
-        let mut inv = 1.0 / m;
-        for i in 0..3 {
-            for j in (0..3).filter(|&j| j != i) {
-                inv = inv.max(h[j] * h[j] / inertia[i]);
-            }
-        }
+        let inertia = Vector3::from(self.object_inertia());
+        let (points, inv) = self.object_shape().resting_contacts(m, &inertia);
         StepLoad::new(
             self.contact.ground_stiffness,
             self.contact.ground_damping,
-            CORNERS_ON_A_FACE * inv,
+            points * inv,
             self.dt(),
         )
     }
 
     /// The fingertip contacts against the step, with `tip_inverse_mass` the largest inverse
     /// effective mass of a fingertip contact point, 1/kg (0: rigid fingertips, the object
-    /// alone). Each contact is a 3-D spring between a fingertip and a point of the box
+    /// alone). Each contact is a 3-D spring between a fingertip and a point of the object
     /// surface; its highest mode is bounded by `omega^2 <= k (1 / m_tip + n / m_point)`, the
-    /// fingertips' mobilities being separate and the box's adding over the `n` =
-    /// [`FINGERS`] contacts, with the box's mobility at a surface point at most
-    /// `1 / m_point = 1 / m + |h|^2 / I_min` (`h` the half diagonal).
+    /// fingertips' mobilities being separate and the object's adding over the `n` =
+    /// [`FINGERS`] contacts, with the object's mobility at a surface point at most
+    /// `1 / m_point = 1 / m + rho^2 / I_min` (`rho` the shape's bounding radius: a box's
+    /// half diagonal).
     pub fn fingertip_step_load(&self, tip_inverse_mass: f64) -> StepLoad {
         let m = self.object_mass();
         let inertia = self.object_inertia();
-        let h = Vector3::from(self.object.size) * 0.5;
         let i_min = inertia.iter().copied().fold(f64::INFINITY, f64::min);
-        let point = 1.0 / m + h.norm_squared() / i_min;
+        let point = 1.0 / m + self.object_shape().bounding_radius_squared() / i_min;
         StepLoad::new(
             self.contact.fingertip_stiffness,
             self.contact.fingertip_damping,

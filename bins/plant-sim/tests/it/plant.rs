@@ -53,6 +53,8 @@ fn energy_is_conserved_without_gravity_damping_or_actuation() {
     s.arm.servo.kp = [0.0; 6];
     s.arm.servo.ki = [0.0; 6];
     s.arm.servo.gravity_feedforward = false;
+    // no torque at all: its speed limit would brake a joint swung past it
+    s.arm.servo.torque_limit = [0.0; 6];
     s.object.position = [2.0, 2.0, 2.0]; // floating, far from everything
     // The free fingers swing the wrist through its singularity (joints 4 and 6 aligned),
     // where joint 6's effective inertia 1/(M^-1)_66 falls to 4e-5 kg m^2: the shipped
@@ -229,26 +231,62 @@ fn arm_servo_follows_a_velocity_step_within_its_torque_limits() {
         assert!(qd[j].abs() < 0.02, "joint {j} drifts at {}", qd[j]);
     }
     // a step beyond what the motor can give saturates, and the torque stays at the limit
-    inputs.arm_qd_ref = [0.0, 0.0, 0.0, 20.0, 0.0, 0.0];
+    // (the reference held at the joint's speed limit)
+    inputs.arm_qd_ref = [20.0, 0.0, 0.0, 0.0, 0.0, 0.0];
     for _ in 0..20 {
         p.tick(&inputs).expect("tick");
         let (tau, _) = p.servo_torques();
-        assert!(tau[3].abs() <= limits[3] && tau[3] > 0.0);
+        assert!(tau[0].abs() <= limits[0] && tau[0] > 0.0);
     }
     assert!(p.servo_torques().1 > 0, "saturation counted");
+}
+
+#[test]
+fn the_arm_servo_holds_every_joint_within_its_urdf_speed_limit() {
+    // one joint at a time driven with three times its URDF limit, away from its stops at
+    // arm.q0 (all six at once, the wrist's 1-1.5 N m cannot hold the reaction of the
+    // shoulder and elbow accelerating at full torque)
+    let s = scene();
+    let limits = model().arm.limits();
+    let dir = [1.0, 1.0, 1.0, 1.0, -1.0, 1.0];
+    let mut worst = [0.0f64; 6];
+    for j in 0..6 {
+        let mut p = Plant::new(model(), &s).expect("plant");
+        let a0 = alphas(&p);
+        let mut inputs = PlantInputs::default();
+        inputs.arm_qd_ref[j] = 3.0 * dir[j] * limits[j].velocity;
+        for _ in 0..300 {
+            hold(&p, &a0, &mut inputs.motor_cmd);
+            for _ in 0..10 {
+                p.step(&inputs).expect("step");
+                let qd = p.arm_state().1[j];
+                worst[j] = worst[j].max(qd.abs() / limits[j].velocity);
+            }
+            p.sample_sensors();
+        }
+    }
+    for j in 0..6 {
+        assert!(worst[j] <= 1.02, "joint {j} at {} of its limit", worst[j]);
+        assert!(
+            worst[j] > 0.95,
+            "joint {j} reaches only {} of its limit",
+            worst[j]
+        );
+    }
+    eprintln!("largest |qd| / limit per joint: {worst:?}");
 }
 
 #[test]
 fn fingertip_contact_engages_pushes_and_releases() {
     let mut s = scene();
     s.sim.gravity = [0.0; 3];
-    s.object.size = [0.02; 3]; // small enough to touch only the index fingertip
+    s.object.size = Some([0.02; 3]); // small enough to touch only the index fingertip
     let mut p = Plant::new(model(), &s).expect("plant");
     let a0 = alphas(&p);
     // put the box so that the index fingertip is 0.5 mm inside its top face
     let tip = nalgebra::Vector3::from(p.tip_position(1));
-    let half = p.object().half;
-    p.object_mut().x = tip - nalgebra::Vector3::new(0.0, 0.0, half.z - 5e-4);
+    let half_z = p.object().half_extent_along(&nalgebra::Vector3::z());
+    p.object_mut().x = tip - nalgebra::Vector3::new(0.0, 0.0, half_z - 5e-4);
     let mut inputs = PlantInputs::default();
     hold(&p, &a0, &mut inputs.motor_cmd);
     p.step(&inputs).expect("step");
@@ -533,8 +571,9 @@ fn a_fingertip_dragged_over_a_box_on_the_table_slips() {
     s.object.density = None;
     let p0 = Plant::new(model(), &s).expect("plant");
     let tip = p0.tip_position(1);
-    s.table.height = tip[2] + 2e-3 - s.object.size[2];
-    s.object.position = [tip[0], tip[1], s.table.height + s.object.size[2] / 2.0];
+    let size = s.object.size.expect("the thesis object is a box");
+    s.table.height = tip[2] + 2e-3 - size[2];
+    s.object.position = [tip[0], tip[1], s.table.height + size[2] / 2.0];
     s.support.position = [tip[0], tip[1] + 1.0, s.table.height + 0.02]; // out of the way
     let mut p = Plant::new(model(), &s).expect("plant");
     let a0 = alphas(&p);
