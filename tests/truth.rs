@@ -94,13 +94,13 @@ fn a_heavier_box_that_slips_fails_the_run_and_the_mlc_sees_the_slip() {
 #[test]
 fn a_grasp_that_slides_is_not_ok_even_when_the_controllers_say_so() {
     let s = Scratch::new("slide");
-    // 60 % heavier than the task plans for, and the MLC's grasp watch blinded: the
+    // 70 % heavier than the task plans for, and the MLC's grasp watch blinded: the
     // fingertips slide along the box in the lift, the box follows late, and every phase
     // converges on the MLC's estimate
     let launch = variant_with_task(
         &s,
         "mass = 0.1 ",
-        "mass = 0.16 ",
+        "mass = 0.17 ",
         &[
             ("vibration_floor_mps2 = 0.5", "vibration_floor_mps2 = 100.0"),
             ("distance_tol_m = 0.003", "distance_tol_m = 0.05"),
