@@ -101,7 +101,7 @@ pub fn frame_transform_schema() -> Value {
 }
 
 /// `foxglove.SceneUpdate`, the part the recording uses: entity deletions and entities made of
-/// cubes.
+/// cubes, cylinders and spheres.
 pub fn scene_update_schema() -> Value {
     let color = json!({
         "title": "foxglove.Color", "type": "object",
@@ -118,6 +118,19 @@ pub fn scene_update_schema() -> Value {
         "title": "foxglove.CubePrimitive", "type": "object",
         "properties": { "pose": pose, "size": vector3("Size along each axis"), "color": color }
     });
+    let cylinder = json!({
+        "title": "foxglove.CylinderPrimitive", "type": "object",
+        "properties": {
+            "pose": pose, "size": vector3("Size of the bounding box"),
+            "bottom_scale": { "type": "number", "description": "0-1, the bottom's radius as a fraction of the bounding box" },
+            "top_scale": { "type": "number", "description": "0-1, the top's radius as a fraction of the bounding box" },
+            "color": color
+        }
+    });
+    let sphere = json!({
+        "title": "foxglove.SpherePrimitive", "type": "object",
+        "properties": { "pose": pose, "size": vector3("Size (diameter) along each axis"), "color": color }
+    });
     let entity = json!({
         "title": "foxglove.SceneEntity", "type": "object",
         "properties": {
@@ -132,7 +145,9 @@ pub fn scene_update_schema() -> Value {
             "metadata": { "type": "array", "items": {
                 "title": "foxglove.KeyValuePair", "type": "object",
                 "properties": { "key": { "type": "string" }, "value": { "type": "string" } } } },
-            "cubes": { "type": "array", "items": cube }
+            "cubes": { "type": "array", "items": cube },
+            "cylinders": { "type": "array", "items": cylinder },
+            "spheres": { "type": "array", "items": sphere }
         }
     });
     let deletion = json!({

@@ -23,6 +23,7 @@ use handarm_msgs::codes::TaskPhase;
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::object::RigidObject;
 use crate::{Plant, PlantError};
 
 /// The bounds the truth holds a run to: the `[verdict]` table of the task file (every field
@@ -311,7 +312,7 @@ impl LoadedGrasp {
             if c.active {
                 self.gap_since[i] = None;
                 self.min_margin = Some(self.min_margin.map_or(c.margin, |m| m.min(c.margin)));
-                let n = normal_force(&object, &tips[i], &c.force);
+                let n = normal_force(plant.object(), &tips[i], &c.force);
                 self.min_normal = Some(self.min_normal.map_or(n, |m| m.min(n)));
                 self.normal_sum[i] += n;
                 self.normal_n[i] += 1;
@@ -323,7 +324,7 @@ impl LoadedGrasp {
             let reference = task.map_or(0.0, |v| v.normal_force_ref[i]);
             if reference > 0.0 {
                 let n = if c.active {
-                    normal_force(&object, &tips[i], &c.force)
+                    normal_force(plant.object(), &tips[i], &c.force)
                 } else {
                     0.0
                 };
@@ -366,19 +367,12 @@ impl LoadedGrasp {
     }
 }
 
-/// The normal component of the fingertip's force on the object: along the inward normal
-/// of the box face nearest to the fingertip, N.
-fn normal_force(object: &nalgebra::Isometry3<f64>, tip: &[f64; 3], force: &[f64; 3]) -> f64 {
-    let local = object.inverse() * Point3::from(Vector3::from(*tip));
-    let mut axis = 0;
-    for a in 1..3 {
-        if local.coords[a].abs() > local.coords[axis].abs() {
-            axis = a;
-        }
-    }
-    let mut n = Vector3::zeros();
-    n[axis] = -local.coords[axis].signum();
-    let inward = object.rotation * n;
+/// The normal component of the fingertip's force on the object: along the inward normal of
+/// the object's surface at the point nearest the fingertip (the plant's shape), N.
+fn normal_force(object: &RigidObject, tip: &[f64; 3], force: &[f64; 3]) -> f64 {
+    let local = object.pose().inverse() * Point3::from(Vector3::from(*tip));
+    let outward = object.surface_point(&local.coords).normal;
+    let inward = object.rot * -outward;
     inward.dot(&Vector3::from(*force))
 }
 
@@ -550,7 +544,8 @@ mod tests {
     fn a_held_grasp_placed_within_the_bounds_is_ok() {
         let v = judge(&held(), 1.6e-4, 1.1e-3, &VerdictBounds::default());
         assert_eq!(v.result, "ok", "{:?}", v.failed);
-        assert_eq!(v.checks.len(), 8);
+        // 6 of the loaded grasp, the normal force, 2 of the final pose
+        assert_eq!(v.checks.len(), 9);
     }
 
     #[test]
