@@ -162,6 +162,8 @@ pub struct Truth {
 
 /// The simulated world.
 pub struct Plant {
+    /// ground contacts of the object in the last step (table and support)
+    ground_touching: usize,
     dt: f64,
     steps: u64,
     steps_per_tick: u64,
@@ -338,6 +340,7 @@ impl Plant {
             tau: DVector::zeros(DOF),
             drive_lanes: DriveLanes::new(&drives),
             drives,
+            ground_touching: 0,
             object: RigidObject::from_scene(scene),
             ground: Ground::from_scene(scene),
             tips: Default::default(),
@@ -565,7 +568,7 @@ impl Plant {
             }
         }
         // 5. the object on table and support
-        self.ground.apply_contacts(&mut self.object);
+        self.ground_touching = self.ground.apply_contacts(&mut self.object);
         // 6. motors, against the tendon forces of the current state
         self.drive_lanes.step_motors(
             &mut self.drives,
@@ -683,6 +686,11 @@ impl Plant {
     /// The table and the support block the object rests on.
     pub fn ground(&self) -> &Ground {
         &self.ground
+    }
+
+    /// Whether the object touched the table or the support in the last step.
+    pub fn object_on_ground(&self) -> bool {
+        self.ground_touching > 0
     }
 
     /// Fingertip contact-point positions of the last step, world, m.

@@ -142,7 +142,9 @@ pub struct GraspSpec {
     /// gamma of (2.105), > 1: every contact force stays `(gamma - 1) g(F_m)` inside its
     /// friction cone
     pub safety: f64,
-    /// the least normal force of a grasping finger, N (a light object is still held)
+    /// the least normal force of a grasping finger, N (default 0.6): a light object is
+    /// still held firmly, and a force the loop regulates to a few hundredths of a newton is
+    /// a small fraction of its ref
     #[serde(default = "default_min_force")]
     pub min_force: f64,
     /// time to ramp the normal force in once the fingertips are on the surface, s
@@ -161,7 +163,7 @@ fn default_touch_depth() -> f64 {
 }
 
 fn default_min_force() -> f64 {
-    0.3
+    0.6
 }
 
 fn default_force_ramp() -> f64 {

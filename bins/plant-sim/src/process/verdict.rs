@@ -9,7 +9,8 @@
 //!   finger's contact was off, the slip events, the least T1-T4 tension, the worst
 //!   friction-cone margin, the least normal force, and how far each normal force strays
 //!   from the one the MLC commands (`task/state` `normal_force_ref`, the grasp force it
-//!   planned from the load), all over that span only.
+//!   planned from the load; counted while the hand alone carries the object, off the table
+//!   and the support), all over that span only.
 //! - [`judge`] turns those figures and the final object pose into named checks against the
 //!   task file's `[verdict]` bounds ([`VerdictBounds`]); the run is ok only when every check
 //!   passes (a NaN fails every check it enters).
@@ -195,7 +196,8 @@ pub struct LoadedGraspFigures {
     /// per finger, the MLC's normal force ref when the grasp loaded, N
     pub normal_force_ref_n: [Option<f64>; FINGERS],
     /// the largest |normal force - ref| / ref of a closed finger with a ref over the loaded
-    /// grasp (`null`: no ref was commanded)
+    /// grasp while the object touches neither the table nor the support (`null`: no ref was
+    /// commanded)
     pub max_normal_force_error: Option<f64>,
 }
 
@@ -320,9 +322,11 @@ impl LoadedGrasp {
                 let since = *self.gap_since[i].get_or_insert(t);
                 self.max_gap = self.max_gap.max(t - since);
             }
-            // against the ref the MLC commands now (a contact that is off has 0 N)
+            // against the ref the MLC commands now (a contact that is off has 0 N), while the
+            // hand alone carries the object: the plan is for the object in the hand, not
+            // for one the table or the support still holds up (or holds still)
             let reference = task.map_or(0.0, |v| v.normal_force_ref[i]);
-            if reference > 0.0 {
+            if reference > 0.0 && !plant.object_on_ground() {
                 let n = if c.active {
                     normal_force(plant.object(), &tips[i], &c.force)
                 } else {
