@@ -290,7 +290,10 @@ mod tests {
         assert_eq!(MsgType::EStop.type_name(), "handarm.EStop.v1");
         for t in MsgType::ALL {
             assert_eq!(t.default_sample().msg_type(), *t);
-            assert!(t.type_name().starts_with("handarm.") && (t.type_name().ends_with(".v1") || t.type_name().ends_with(".v2")));
+            assert!(
+                t.type_name().starts_with("handarm.")
+                    && (t.type_name().ends_with(".v1") || t.type_name().ends_with(".v2"))
+            );
         }
         struct Size;
         impl MsgVisitor for Size {

@@ -17,10 +17,7 @@ fn bench(c: &mut Criterion) {
     );
     let open = task.open_tips();
     let mut seq = Sequencer::new(task, None).unwrap();
-    let mut x = SeqInput {
-        palm: palm0,
-        tips: open,
-    };
+    let mut x = SeqInput::kinematic(palm0, open);
     let dt = 0.01;
     let mut t = 0.0;
     // run the ideal loop into the lift

@@ -266,7 +266,9 @@ impl MlcMaster {
                         .unwrap_or_else(Vector3::zeros)
                 }),
                 forces: std::array::from_fn(|i| {
-                    tips[i].map(|s| s.force_vec()).unwrap_or_else(Vector3::zeros)
+                    tips[i]
+                        .map(|s| s.force_vec())
+                        .unwrap_or_else(Vector3::zeros)
                 }),
                 squeeze: std::array::from_fn(|i| tips[i].map_or(0.0, |s| s.squeeze)),
             };

@@ -343,9 +343,9 @@ impl Sequencer {
                     }));
                 }
                 let from = self.ramp_from.unwrap_or([0.0; GRASP_FINGERS]);
-                for i in 0..GRASP_FINGERS {
+                for (i, f0) in from.iter().enumerate() {
                     self.tip_force[i] = if pressing {
-                        from[i] + r * (self.grasp_force[i] - from[i])
+                        f0 + r * (self.grasp_force[i] - f0)
                     } else {
                         0.0
                     };
@@ -453,8 +453,8 @@ impl Sequencer {
         // the normals turn with the object estimate, seen from the palm
         let b_in_p = input.palm.rotation.inverse() * out.object.rotation;
         let inward = self.task.inward_normals();
-        for i in 0..GRASP_FINGERS {
-            self.tip_normal[i] = b_in_p * inward[i];
+        for (i, n) in inward.iter().enumerate() {
+            self.tip_normal[i] = b_in_p * n;
             self.tip_force[i] = self.grasp_force[i];
         }
         self.held_goal = mlc.palm_goal().unwrap_or(out.palm_goal);
@@ -727,8 +727,8 @@ impl Sequencer {
                     std::array::from_fn(|i| sigma[i] + inward[i] * depth);
                 let press = tips.contains(&TipTarget::Contact);
                 if press {
-                    for i in 0..GRASP_FINGERS {
-                        self.tip_normal[i] = o_in_p.rotation * inward[i];
+                    for (i, n) in inward.iter().enumerate() {
+                        self.tip_normal[i] = o_in_p.rotation * n;
                     }
                 } else {
                     self.tip_force = [0.0; 4];
@@ -799,8 +799,8 @@ impl Sequencer {
             let unsqueezed = input.tips[i] - self.tip_normal[i] * input.squeeze[i];
             (p_to_b * Point3::from(unsqueezed)).coords
         });
-        let grasp = GraspGeometry::new(sigma)
-            .or_else(|_| GraspGeometry::new(self.task.sigma_nominal()));
+        let grasp =
+            GraspGeometry::new(sigma).or_else(|_| GraspGeometry::new(self.task.sigma_nominal()));
         // The task file's contacts are validated non-degenerate, so the fallback holds.
         if let Ok(g) = grasp
             && let Ok(mut mlc) = Mlc::new(g, self.task.mlc)

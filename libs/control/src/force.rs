@@ -298,7 +298,10 @@ mod tests {
             assert!(s - last <= c.max_rate * 1e-3 + 1e-15, "rate limit");
             last = s;
         }
-        assert_eq!(last, c.max_squeeze, "nothing to push on: the offset stops at its limit");
+        assert_eq!(
+            last, c.max_squeeze,
+            "nothing to push on: the offset stops at its limit"
+        );
         assert_eq!(f.step(&Vector3::zeros(), &n, 0.0, 0.0, 1e-3).squeeze, 0.0);
         // a zero normal is no force ref
         assert_eq!(

@@ -169,9 +169,9 @@ pub fn check_capacity(
     let b_to_p = task.hand.palm_in_object.isometry().inverse();
     let sigma = task.sigma_nominal();
     let mut fingers = Vec::with_capacity(GRASP_FINGERS);
-    for i in 0..GRASP_FINGERS {
+    for (i, contact) in sigma.iter().enumerate() {
         let name = model.finger_names[i].clone();
-        let target = (b_to_p * nalgebra::Point3::from(sigma[i])).coords;
+        let target = (b_to_p * nalgebra::Point3::from(*contact)).coords;
         let Some(q) = reach(model, i, &target) else {
             return Err(MlcMasterError::CannotHold {
                 file: task.file.clone(),
@@ -240,8 +240,7 @@ mod tests {
     use crate::grasp_force::plan_grasp;
 
     fn thesis() -> Task {
-        let path =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tasks/thesis.toml");
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tasks/thesis.toml");
         Task::load(&path).unwrap()
     }
 
@@ -281,7 +280,9 @@ mod tests {
         let mut task = thesis();
         task.hand.palm_in_object.position[2] = 0.3;
         let plan = plan_grasp(&task).unwrap();
-        let text = check_capacity(&task, &plan, &model).unwrap_err().to_string();
+        let text = check_capacity(&task, &plan, &model)
+            .unwrap_err()
+            .to_string();
         assert!(text.contains("out of its reach"), "{text}");
     }
 }

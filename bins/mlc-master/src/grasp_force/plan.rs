@@ -93,9 +93,9 @@ pub fn plan_grasp(task: &Task) -> Result<GraspPlan, MlcMasterError> {
     let psi = grasp.reference().clone();
     let gm = grasp_jacobian(&sigma);
     let gtg = gm.tr_mul(&gm);
-    let gtg_inv = gtg.try_inverse().ok_or_else(|| {
-        task.invalid(top, "hand.contacts", "the contact points are collinear")
-    })?;
+    let gtg_inv = gtg
+        .try_inverse()
+        .ok_or_else(|| task.invalid(top, "hand.contacts", "the contact points are collinear"))?;
     // F_m = G (G^T G)^-1 w: the least-norm contact forces with resultant w (2.96)
     let motion_map: DMatrix<f64> = &gm * gtg_inv;
     let mass = task.object.mass;
@@ -216,8 +216,7 @@ mod tests {
     use handarm_control::dynamic::friction_cone_margin;
 
     fn thesis() -> Task {
-        let path =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tasks/thesis.toml");
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tasks/thesis.toml");
         Task::load(&path).unwrap()
     }
 
@@ -231,17 +230,23 @@ mod tests {
             task.grasp.mu = mu;
             let plan = plan_grasp(&task).unwrap();
             let n = task.inward_normals();
-            for i in 0..GRASP_FINGERS {
-                let m = friction_cone_margin(&plan.worst_force[i], &n[i], mu);
+            for (i, (f, n)) in plan.worst_force.iter().zip(&n).enumerate() {
+                let m = friction_cone_margin(f, n, mu);
                 assert!(m > 0.0, "mass {mass} mu {mu} finger {i}: margin {m}");
                 // at most 1/safety of the assumed friction
-                let f = plan.worst_force[i];
-                let fnorm = f.dot(&n[i]);
-                let ft = (f - n[i] * fnorm).norm();
-                assert!(ft <= mu / task.grasp.safety * fnorm * (1.0 + 1e-6), "{ft} {fnorm}");
+                let fnorm = f.dot(n);
+                let ft = (f - n * fnorm).norm();
+                assert!(
+                    ft <= mu / task.grasp.safety * fnorm * (1.0 + 1e-6),
+                    "{ft} {fnorm}"
+                );
             }
             // heavier or more slippery: more force
-            assert!(plan.normal_force.iter().all(|f| *f >= task.grasp.min_force - 1e-12));
+            assert!(
+                plan.normal_force
+                    .iter()
+                    .all(|f| *f >= task.grasp.min_force - 1e-12)
+            );
         }
         let base = plan_grasp(&thesis()).unwrap();
         let mut heavy = thesis();
@@ -267,6 +272,11 @@ mod tests {
         assert!(torque.norm() < 1e-9, "{torque}");
         // the weight, shared by the least-norm forces, is what g(F_m) at rest measures
         let w = task.object.mass * 9.81;
-        assert!(plan.g_max >= w / 3.0 * 0.99, "{} vs {}", plan.g_max, w / 3.0);
+        assert!(
+            plan.g_max >= w / 3.0 * 0.99,
+            "{} vs {}",
+            plan.g_max,
+            w / 3.0
+        );
     }
 }

@@ -418,12 +418,20 @@ impl Task {
 
     /// The contact points sigma_i on the surface, object frame.
     pub fn sigma_nominal(&self) -> [Vector3<f64>; GRASP_FINGERS] {
-        std::array::from_fn(|i| self.contact(i).map(|c| c.0).unwrap_or_else(|_| Vector3::zeros()))
+        std::array::from_fn(|i| {
+            self.contact(i)
+                .map(|c| c.0)
+                .unwrap_or_else(|_| Vector3::zeros())
+        })
     }
 
     /// The inward unit normals at the contact points, object frame.
     pub fn inward_normals(&self) -> [Vector3<f64>; GRASP_FINGERS] {
-        std::array::from_fn(|i| self.contact(i).map(|c| -c.1).unwrap_or_else(|_| Vector3::zeros()))
+        std::array::from_fn(|i| {
+            self.contact(i)
+                .map(|c| -c.1)
+                .unwrap_or_else(|_| Vector3::zeros())
+        })
     }
 
     /// The measured object pose, frame 0.
@@ -455,7 +463,9 @@ impl Task {
         let b_to_p = self.hand.palm_in_object.isometry().inverse();
         std::array::from_fn(|i| {
             if i < GRASP_FINGERS {
-                let (c, n) = self.contact(i).unwrap_or((Vector3::zeros(), Vector3::zeros()));
+                let (c, n) = self
+                    .contact(i)
+                    .unwrap_or((Vector3::zeros(), Vector3::zeros()));
                 (b_to_p * nalgebra::Point3::from(c + n * self.hand.open_clearance)).coords
             } else {
                 Vector3::from(self.hand.rest)
@@ -494,7 +504,9 @@ fn object_shape(o: &ObjectSpec, file: &Path) -> Result<Shape, MlcMasterError> {
         ShapeKind::Box => {
             absent("object.radius", o.radius.is_some())?;
             absent("object.height", o.height.is_some())?;
-            let size = o.size.ok_or_else(|| bad("object.size", "missing: a box needs it".into()))?;
+            let size = o
+                .size
+                .ok_or_else(|| bad("object.size", "missing: a box needs it".into()))?;
             for x in size {
                 positive("object.size", Some(x))?;
             }

@@ -200,7 +200,10 @@ impl Shape {
             Shape::Cylinder {
                 radius,
                 half_height,
-            } => vec![("object.radius", radius), ("object.height", 2.0 * half_height)],
+            } => vec![
+                ("object.radius", radius),
+                ("object.height", 2.0 * half_height),
+            ],
             Shape::Sphere { radius } => vec![("object.radius", radius)],
         }
     }
@@ -300,7 +303,10 @@ mod tests {
                         } => p.xy().norm() <= radius && p.z.abs() <= half_height,
                         Shape::Sphere { radius } => p.norm() <= radius,
                     };
-                    assert!(contains(inside) && !contains(outside), "{s:?} {side:?} {at:?}");
+                    assert!(
+                        contains(inside) && !contains(outside),
+                        "{s:?} {side:?} {at:?}"
+                    );
                 }
             }
         }

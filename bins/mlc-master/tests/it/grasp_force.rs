@@ -44,8 +44,7 @@ fn objects_of_other_sizes_and_shapes_get_their_own_contacts_and_forces() {
             assert!((out + n[i]).norm() < 1e-12);
         }
         let plan = plan_grasp(&task).unwrap();
-        let cap = check_capacity(&task, &plan, &model)
-            .unwrap_or_else(|e| panic!("{object}: {e}"));
+        let cap = check_capacity(&task, &plan, &model).unwrap_or_else(|e| panic!("{object}: {e}"));
         for (i, c) in cap.fingers.iter().enumerate() {
             eprintln!(
                 "{}: finger {i} normal {:.2} N needs {:.2} N of {:.2} N",
@@ -63,7 +62,9 @@ fn what_the_thumb_cannot_press_is_refused_naming_needed_and_available() {
     let model = HandArm::load_shipped().unwrap();
     let task = variant("shape = \"box\"\nsize = [0.06, 0.06, 0.06]", 0.3, 0.4);
     let plan = plan_grasp(&task).unwrap();
-    let msg = check_capacity(&task, &plan, &model).unwrap_err().to_string();
+    let msg = check_capacity(&task, &plan, &model)
+        .unwrap_err()
+        .to_string();
     assert!(
         msg.contains("variant.toml")
             && msg.contains("the hand cannot hold this object")
@@ -100,7 +101,8 @@ fn the_sequencer_presses_with_the_planned_force_until_release() {
     while seq.status() == Status::Running && t < 80.0 {
         let out = seq.step(t, DT, &x);
         let phase = out.state.phase;
-        if close_end.is_none() && TaskPhase::try_from(phase as u32).ok() != Some(TaskPhase::Close)
+        if close_end.is_none()
+            && TaskPhase::try_from(phase as u32).ok() != Some(TaskPhase::Close)
             && out.state.grasp_closed[0]
         {
             close_end = Some(t);
@@ -125,7 +127,10 @@ fn the_sequencer_presses_with_the_planned_force_until_release() {
             assert!(out.tip_normal[0].dot(&out.tip_normal[1]) < -0.9);
         }
         if phase == TaskPhase::Home {
-            assert!(out.tip_force.iter().all(|f| *f == 0.0), "released: no force");
+            assert!(
+                out.tip_force.iter().all(|f| *f == 0.0),
+                "released: no force"
+            );
         }
         // the fingertips: at the ref plus the force loop's offset; the contact pushes back
         // with k s while the finger presses into it

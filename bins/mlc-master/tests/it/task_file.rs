@@ -41,10 +41,17 @@ fn shipped_task_agrees_with_the_scene() {
     let mass = scene_floats(&["object", "mass"])[0];
     let mu = scene_floats(&["object", "mu"])[0];
     let g = scene_floats(&["sim", "gravity"])[2].abs();
-    assert!(t.grasp.mu <= mu, "assumed mu {} > the scene's {mu}", t.grasp.mu);
+    assert!(
+        t.grasp.mu <= mu,
+        "assumed mu {} > the scene's {mu}",
+        t.grasp.mu
+    );
     let plan = handarm_mlc_master::grasp_force::plan_grasp(&t).unwrap();
     let [nt, ni, nm] = plan.normal_force;
-    assert!((nt - (ni + nm)).abs() < 1e-9, "thumb balances index + middle");
+    assert!(
+        (nt - (ni + nm)).abs() < 1e-9,
+        "thumb balances index + middle"
+    );
     assert!(t.grasp.mu * (nt + ni + nm) > t.grasp.safety * mass * g);
     // the weakest contact (index or middle) carries a third of the weight inside its cone
     assert!(t.grasp.mu * ni > mass * g / 3.0);
@@ -152,10 +159,16 @@ fn bad_values_and_orders_are_named() {
     // a size field of another shape, a missing one, an unknown shape, no mass
     let text = shipped_text().replace("shape = \"box\"", "shape = \"sphere\"");
     let msg = err(&text);
-    assert!(msg.contains("object.size") && msg.contains("Sphere"), "{msg}");
+    assert!(
+        msg.contains("object.size") && msg.contains("Sphere"),
+        "{msg}"
+    );
     let text = shipped_text().replace("size = [0.06, 0.06, 0.06]\nmass", "mass");
     let msg = err(&text);
-    assert!(msg.contains("object.size") && msg.contains("missing"), "{msg}");
+    assert!(
+        msg.contains("object.size") && msg.contains("missing"),
+        "{msg}"
+    );
     let text = shipped_text().replace("shape = \"box\"", "shape = \"cone\"");
     let msg = err(&text);
     assert!(msg.contains("cone") && msg.contains("sphere"), "{msg}");
