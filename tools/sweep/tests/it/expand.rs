@@ -117,11 +117,13 @@ fn the_shipped_robustness_sweep_expands_to_24_and_7_runs() {
             .all(|r| r.expect == Expect::OkOrRefused)
     );
     assert!(second.iter().all(|r| r.expect == Expect::Ok));
-    // each value goes to the world and to the controller's prior
+    // each value goes to the world and to the controller's prior (after the sweep-wide
+    // ground damping)
     let targets: Vec<&str> = first[0].sets.iter().map(|s| s.target.as_str()).collect();
     assert_eq!(
         targets,
         [
+            "scene.contact.ground_damping",
             "scene.object.mu",
             "task.grasp.mu",
             "scene.object.mass",
