@@ -1,7 +1,8 @@
 //! `task/state`, from mlc-master: where the thesis task (Section 5.2) stands.
 //!
-//! Read by plant-sim (only `grasp_closed`: the "commanded open" that releases a fingertip
-//! contact), by the launcher (progress line) and by recorders. No controller depends on it.
+//! Read by plant-sim (`grasp_closed`: the "commanded open" that releases a fingertip
+//! contact; the phase kind and the normal force refs, for the truth's loaded grasp), by the
+//! launcher (progress line) and by recorders. No controller depends on it.
 
 use crate::{FINGERS, Header, Pose};
 use iceoryx2::prelude::*;

@@ -1,12 +1,15 @@
 //! `mlc-master`: the middle-level controller (MLC) of the thesis (Section 4.1, (4.1)-(4.32))
 //! and the task sequencer of Section 5.2, as one process. Robot-independent and
-//! task-dependent (Section 3.1): it knows the task file, not the robot.
+//! task-dependent (Section 3.1): its laws know the task file, not the robot; the robot
+//! description is read once, before anything moves, for the check that the hand can apply
+//! the grasp force the task's load needs ([`grasp_force`]).
 //!
 //! Every cycle (100 Hz by default) it reads `arm/palm_state` (palm pose in frame 0, from
-//! llc-arm) and `finger/<i>/tip_state` (fingertip contact points, palm frame, from
-//! llc-finger i), all "peer" inputs, and publishes `arm/palm_goal` (p' and its twist),
-//! `finger/<i>/tip_ref` for every finger, and `task/state` (phase, `grasp_closed`, object
-//! reference and estimate, error, gains).
+//! llc-arm) and `finger/<i>/tip_state` (fingertip contact points and forces, palm frame,
+//! from llc-finger i), all "peer" inputs, and publishes `arm/palm_goal` (p' and its twist),
+//! `finger/<i>/tip_ref` for every finger (with the normal force ref while the hand is
+//! closed), and `task/state` (phase, `grasp_closed`, object reference and estimate, error,
+//! gains, normal force refs and measured normal forces).
 //!
 //! - Until every input has arrived it publishes only `task/state` (hand open); the inputs
 //!   trip SAFE if still missing after the start-up grace.
@@ -17,8 +20,9 @@
 //! - On Done it publishes `task/state` Done, writes `<run-dir>/mlc-master.json` and exits 0;
 //!   a failed phase writes the summary with the failure and exits 3.
 //!
-//! Modules: [`task`] (the task file), [`traj`] (smooth paths), [`sequencer`] (the pure
-//! phase logic, unit-tested in a kinematic loop), [`summary`] (the JSON).
+//! Modules: [`task`] (the task file), [`traj`] (smooth paths), [`grasp_force`] (the grasp
+//! force from the load and the hand's capacity), [`sequencer`] (the pure phase logic,
+//! unit-tested in a kinematic loop), [`grasp_watch`], [`summary`] (the JSON).
 
 mod error;
 pub mod grasp_force;

@@ -176,10 +176,10 @@ pub enum PalmTarget {
 pub enum TipTarget {
     /// stays where it is
     Hold,
-    /// to its open position (`hand.open`)
+    /// to its open position ([`Task::open_tips`])
     Open,
-    /// to its contact point moved `squeeze` inside the surface ([`Task::squeezed_contacts`]),
-    /// from the palm as it is at the phase start
+    /// to its contact point ([`Task::contact`]), `grasp.touch_depth` inside the surface,
+    /// from the palm as it is at the phase start; then it presses with the planned force
     Contact,
 }
 
