@@ -239,20 +239,65 @@ mod tests {
     use super::*;
     use crate::grasp_force::plan_grasp;
 
-    fn thesis() -> Task {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tasks/thesis.toml");
-        Task::load(&path).unwrap()
+    use crate::grasp_force::thesis_task as thesis;
+
+    /// Tensions for the joint torques `tau` found by brute force, apart from the linear
+    /// program: T1-T4 (joints 2-4) as their least-squares solution shifted along the robot
+    /// model's own pretension direction, scanned; T5/T6 (joint 1, motor 5) scanned over T6.
+    /// The DIST-Hand's routing keeps the two groups apart (motors 1-4 on T1-T4, motor 5 on
+    /// T5/T6), so each is searched on its own.
+    fn tensions_exist(model: &HandArm, finger: usize, tau: &SVector<f64, 4>) -> bool {
+        let t = &model.tendons[finger];
+        let limit = MOTOR_HEADROOM * model.motor.stall_torque;
+        let a_sub = t.a.fixed_view::<4, 3>(0, 1).into_owned();
+        let rhs = -tau.fixed_rows::<3>(1).into_owned();
+        // -A_sub^T f = tau_2..4: least-squares f_p = A_sub (A_sub^T A_sub)^-1 (-tau)
+        let f_p = a_sub * (a_sub.transpose() * a_sub).try_inverse().unwrap() * rhs;
+        let d = t.pretension_direction;
+        let group = (0..=40_000).any(|k| {
+            let lambda = -50.0 + k as f64 * 0.0025;
+            let f = f_p + d * lambda;
+            f.iter().all(|x| *x >= MIN_TENSION_N)
+                && (0..4).all(|m| {
+                    let load: f64 = (0..4).map(|r| t.b[(r, m)] * f[r]).sum();
+                    load.abs() <= limit
+                })
+        });
+        let pair = (0..=40_000).any(|k| {
+            let t6 = MIN_TENSION_N + k as f64 * 0.001;
+            // -(a5 T5 + a6 T6) = tau_1
+            let t5 = (-tau[0] - t.a[(5, 0)] * t6) / t.a[(4, 0)];
+            let load = t.b[(4, 4)] * t5 + t.b[(5, 4)] * t6;
+            t5 >= MIN_TENSION_N && load.abs() <= limit
+        });
+        group && pair
     }
 
-    /// An independent check of the tension solution: at the capacity, the tensions that
-    /// apply the torques exist (checked by the same constraints from scratch: tensions of the
-    /// least-squares solution shifted along the pretension direction of T1-T4).
+    /// The capacity against an independent search: just below it tensions that apply the
+    /// torques exist, a little above it none do.
     #[test]
     fn the_thesis_grasp_is_within_capacity_and_a_heavy_one_is_refused() {
         let model = HandArm::load_shipped().unwrap();
         let task = thesis();
         let plan = plan_grasp(&task).unwrap();
         let cap = check_capacity(&task, &plan, &model).unwrap();
+        let b_to_p = task.hand.palm_in_object.isometry().inverse();
+        for (i, c) in cap.fingers.iter().enumerate() {
+            let f = b_to_p.rotation * plan.worst_force[i];
+            let (_, j) = model.fingers[i].fk_jacobian(&c.q);
+            let jl: SMatrix<f64, 3, 4> = j.fixed_rows::<3>(0).into_owned();
+            let k = c.available_n / c.needed_n;
+            assert!(tensions_exist(
+                &model,
+                i,
+                &(jl.transpose() * f * (k * 0.995))
+            ));
+            assert!(!tensions_exist(
+                &model,
+                i,
+                &(jl.transpose() * f * (k * 1.01))
+            ));
+        }
         for (i, c) in cap.fingers.iter().enumerate() {
             eprintln!(
                 "finger {i}: normal {:.3} N, needed {:.3} N, available {:.3} N, q {:?}",

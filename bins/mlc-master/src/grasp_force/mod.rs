@@ -24,3 +24,10 @@ pub mod plan;
 
 pub use capacity::{Capacity, FingerCapacity, check_capacity};
 pub use plan::{GraspPlan, plan_grasp};
+
+/// The shipped thesis task, for the tests of this module.
+#[cfg(test)]
+pub(crate) fn thesis_task() -> crate::Task {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tasks/thesis.toml");
+    crate::Task::load(&path).unwrap()
+}

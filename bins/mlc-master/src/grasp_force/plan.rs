@@ -215,10 +215,7 @@ mod tests {
     use super::*;
     use handarm_control::dynamic::friction_cone_margin;
 
-    fn thesis() -> Task {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tasks/thesis.toml");
-        Task::load(&path).unwrap()
-    }
+    use crate::grasp_force::thesis_task as thesis;
 
     /// Every planned contact force stays inside its cone at the assumed mu, with the margin
     /// (2.105) promises, at every sample of the plan.

@@ -307,6 +307,12 @@ impl LoadedGrasp {
                 self.first_over = Some(t);
             }
             let c = &contacts[i];
+            // a contact that is off presses with 0 N
+            let normal = if c.active {
+                normal_force(plant.object(), &now, &c.force)
+            } else {
+                0.0
+            };
             self.slips[i] = c.slips - self.slips_at_start[i];
             if self.slips[i] > 0 && self.first_slip.is_none() {
                 self.first_slip = Some(t);
@@ -314,7 +320,7 @@ impl LoadedGrasp {
             if c.active {
                 self.gap_since[i] = None;
                 self.min_margin = Some(self.min_margin.map_or(c.margin, |m| m.min(c.margin)));
-                let n = normal_force(plant.object(), &tips[i], &c.force);
+                let n = normal;
                 self.min_normal = Some(self.min_normal.map_or(n, |m| m.min(n)));
                 self.normal_sum[i] += n;
                 self.normal_n[i] += 1;
@@ -322,17 +328,12 @@ impl LoadedGrasp {
                 let since = *self.gap_since[i].get_or_insert(t);
                 self.max_gap = self.max_gap.max(t - since);
             }
-            // against the ref the MLC commands now (a contact that is off has 0 N), while the
-            // hand alone carries the object: the plan is for the object in the hand, not
-            // for one the table or the support still holds up (or holds still)
+            // against the ref the MLC commands now, while the hand alone carries the object:
+            // the plan is for the object in the hand, not for one the table or the support
+            // still holds up (or holds still)
             let reference = task.map_or(0.0, |v| v.normal_force_ref[i]);
             if reference > 0.0 && !plant.object_on_ground() {
-                let n = if c.active {
-                    normal_force(plant.object(), &tips[i], &c.force)
-                } else {
-                    0.0
-                };
-                let e = (n - reference).abs() / reference;
+                let e = (normal - reference).abs() / reference;
                 if e.is_nan() || self.max_force_error.is_none_or(|m| e > m) {
                     self.max_force_error = Some(e);
                 }
@@ -372,10 +373,10 @@ impl LoadedGrasp {
 }
 
 /// The normal component of the fingertip's force on the object: along the inward normal of
-/// the object's surface at the point nearest the fingertip (the plant's shape), N.
-fn normal_force(object: &RigidObject, tip: &[f64; 3], force: &[f64; 3]) -> f64 {
-    let local = object.pose().inverse() * Point3::from(Vector3::from(*tip));
-    let outward = object.surface_point(&local.coords).normal;
+/// the object's surface at the point nearest the fingertip (`local`: the fingertip in the
+/// object frame; the plant's shape), N.
+fn normal_force(object: &RigidObject, local: &Vector3<f64>, force: &[f64; 3]) -> f64 {
+    let outward = object.surface_point(local).normal;
     let inward = object.rot * -outward;
     inward.dot(&Vector3::from(*force))
 }
