@@ -74,6 +74,32 @@ fn a_task_file_with_an_unknown_phase_fails_naming_it() {
     s.assert_no_shm_leftovers();
 }
 
+#[test]
+fn an_object_turned_beyond_the_arms_reach_is_refused_before_anything_moves() {
+    let s = Scratch::new("unreachable");
+    let task = std::fs::read_to_string(root().join("tasks/thesis.toml")).unwrap();
+    // the box turned 0.4 rad away: the pre-grasp palm pose is beyond the wrist
+    let turned = task.replacen("rpy = [0.0, 0.0, 0.0]", "rpy = [0.0, 0.0, -0.4]", 1);
+    assert_ne!(turned, task);
+    let bad_task = s.dir.join("task.toml");
+    std::fs::write(&bad_task, turned).unwrap();
+    let bad_path = bad_task.display().to_string();
+    let file = launch_copy(&s.dir, "launch/sim-lockstep.toml", |t| {
+        let shipped = format!("{}/tasks/thesis.toml", root().display());
+        t.replace(&shipped, &bad_path)
+    });
+    let run = s.launch(file.to_str().unwrap(), &[]);
+    assert_eq!(run.out.status.code(), Some(2), "{}", run.stderr());
+    let all = run.stderr() + &run.stdout();
+    assert!(
+        all.contains("the arm cannot reach the palm pose of phase approach")
+            && all.contains("task.toml"),
+        "the refusal names the file and the phase:\n{all}"
+    );
+    assert!(!s.run_dir().join("pids").exists(), "a process was started");
+    s.assert_no_shm_leftovers();
+}
+
 /// Replaces the value of the first `kind = "..."` line.
 fn replace_first_kind(text: &str, new_kind: &str) -> String {
     let mut done = false;

@@ -64,6 +64,19 @@ pub enum MlcMasterError {
         /// the force needed and the force available, or the reach
         why: String,
     },
+    /// The arm cannot put the palm where the task asks: a pose of the pre-grasp or of a
+    /// coordinated phase's path beyond its joint limits.
+    #[error("{file}: the arm cannot reach the palm pose of phase {phase} at {at}: {why}")]
+    CannotReach {
+        /// the task file
+        file: PathBuf,
+        /// the phase's name
+        phase: String,
+        /// where in the phase ("its end, the pre-grasp pose", "40 % along its path")
+        at: String,
+        /// where the object is and how far the nearest posture is
+        why: String,
+    },
     /// The robot description could not be loaded.
     #[error("robot description")]
     Model(#[from] handarm_model::ModelError),

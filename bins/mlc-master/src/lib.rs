@@ -25,6 +25,7 @@
 //! unit-tested in a kinematic loop), [`grasp_watch`], [`summary`] (the JSON).
 
 mod error;
+pub mod arm_reach;
 pub mod grasp_force;
 pub mod grasp_watch;
 pub mod sequencer;
@@ -398,6 +399,7 @@ pub fn run(cli: &Cli) -> Result<Outcome, MlcMasterError> {
     let model = handarm_model::HandArm::load(&urdf, &tendons)?;
     let plan = grasp_force::plan_grasp(&task)?;
     let capacity = grasp_force::check_capacity(&task, &plan, &model)?;
+    arm_reach::check_arm_reach(&task, &model)?;
     for (i, c) in capacity.fingers.iter().enumerate() {
         tracing::info!(
             finger = i,

@@ -3,8 +3,9 @@
 //! sweep tabulates.
 //!
 //! - **ok**: exit 0 and `result` "ok".
-//! - **refused**: exit 2 (bad input) and the output says "cannot hold": mlc-master's
-//!   `--check` preflight refuses a task whose object the hand cannot hold.
+//! - **refused**: exit 2 (bad input) and the output says "cannot hold" or "cannot reach":
+//!   mlc-master's `--check` preflight refuses a task whose object the hand cannot hold or
+//!   whose palm poses the arm cannot reach.
 //! - **failed**: exit 1, the task or the truth verdict failed.
 //! - **error**: anything else (another preflight error, a process died, a timeout, a
 //!   signal); the text keeps the tail of the launcher's output.
@@ -18,7 +19,7 @@ use serde_json::Value;
 pub enum Verdict {
     /// the task succeeded
     Ok,
-    /// refused in the preflight: the hand cannot hold the object
+    /// refused in the preflight: the hand cannot hold the object, or the arm cannot reach it
     Refused,
     /// the task or the truth verdict failed
     Failed,
@@ -80,8 +81,13 @@ pub struct Outcome {
     pub figures: Figures,
 }
 
-/// The phrase of mlc-master's refusal of an object the hand cannot hold.
-pub const REFUSAL: &str = "cannot hold";
+/// The phrases of mlc-master's refusals: an object the hand cannot hold, palm poses the arm
+/// cannot reach.
+pub const REFUSALS: [&str; 2] = ["cannot hold", "cannot reach"];
+
+fn is_refusal(line: &str) -> bool {
+    REFUSALS.iter().any(|r| line.contains(r))
+}
 /// Lines of the launcher's output kept for an error.
 pub const TAIL_LINES: usize = 12;
 /// Characters of the launcher's output kept for an error.
@@ -164,10 +170,10 @@ pub fn classify(exit_code: Option<i32>, output: &str, summary: Option<&Value>) -
                 result.map_or("missing".to_owned(), |r| format!("{r:?}"))
             ),
         ),
-        Some(2) if output.contains(REFUSAL) => {
+        Some(2) if is_refusal(output) => {
             let lines: Vec<&str> = output
                 .lines()
-                .filter(|l| l.contains(REFUSAL))
+                .filter(|l| is_refusal(l))
                 .map(|l| l.trim().trim_start_matches("- ").trim())
                 .collect();
             (Verdict::Refused, lines.join(" | "))

@@ -43,6 +43,10 @@ pub fn slugify(s: &str) -> String {
 
 fn slug_value(v: &AxisValue) -> String {
     match v {
+        // a number keeps its sign: yaw -0.4 and yaw 0.4 are different runs
+        AxisValue::Value(toml::Value::Float(_) | toml::Value::Integer(_)) => {
+            slugify(&v.display().replace('-', "m"))
+        }
         AxisValue::Value(toml::Value::Array(a)) => a
             .iter()
             .map(|x| slug_value(&AxisValue::Value(x.clone())))

@@ -18,7 +18,8 @@ use crate::config::AxisValue;
 pub enum Expect {
     /// the task succeeds
     Ok,
-    /// mlc-master refuses the task in its preflight (the hand cannot hold the object)
+    /// mlc-master refuses the task in its preflight (the hand cannot hold the object, or
+    /// the arm cannot reach it)
     Refused,
     /// either of the two: never a failed run
     OkOrRefused,

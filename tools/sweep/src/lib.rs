@@ -145,7 +145,7 @@ Sweep file (TOML, paths relative to it):
 
 Targets: <[run.files] name>.<toml path>, array indices as numbers (scene.object.size.0).
 Expectations: ok, refused, ok_or_refused, failed; the last matching rule wins.
-Verdicts: ok (exit 0, result ok), refused (exit 2, \"cannot hold\"), failed (exit 1), error.
+Verdicts: ok (exit 0, result ok), refused (exit 2, \"cannot hold\" or \"cannot reach\"), failed (exit 1), error.
 
 Outputs in --out: runs/<NNN-label>/, sweep.csv, sweep.json, report.md, map-<matrix>.png/.svg.
 Exit codes: 0 all as expected, 1 some not, 2 bad input (nothing ran), 3 outputs not written,

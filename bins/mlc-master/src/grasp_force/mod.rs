@@ -9,11 +9,12 @@
 //!   and the internal forces `Phi = gamma g(F_m) Psi_o_bar` ((2.99)-(2.105)) that keep
 //!   every contact force inside its friction cone with margin `(gamma - 1) g(F_m)`.
 //!   The normal component of `Phi` is each finger's normal force ref.
-//! - [`capacity`]: the one place mlc-master looks at the robot. For each grasping finger
-//!   at its contact posture, the largest multiple of its worst planned contact force that
-//!   its tendons can transmit (`tau = J_L^T F = -A^T f`, (4.63)) with every tendon tense
-//!   and every motor within its stall torque (less a headroom for the VLLC's loops). A task
-//!   whose force exceeds it is refused before anything moves.
+//! - [`capacity`]: where mlc-master looks at the hand (the arm's reach is
+//!   [`crate::arm_reach`]). For each grasping finger at its contact posture, the largest
+//!   multiple of its worst planned contact force that its tendons can transmit
+//!   (`tau = J_L^T F = -A^T f`, (4.63)) with every tendon tense and every motor within its
+//!   stall torque (less a headroom for the VLLC's loops). A task whose force exceeds it is
+//!   refused before anything moves.
 //!
 //! The sequencer ramps the normal force refs in once the fingertips are on the surface and
 //! keeps them through the loaded grasp; llc-finger's force loop realises them from the

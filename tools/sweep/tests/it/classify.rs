@@ -80,6 +80,16 @@ fn exit_2_saying_cannot_hold_is_a_refusal_with_its_text() {
 }
 
 #[test]
+fn exit_2_saying_the_arm_cannot_reach_is_a_refusal() {
+    let out = "handarm-launch: error: preflight (every process with --check) failed:\n\
+               - process \"mlc-master\": t.toml: the arm cannot reach the palm pose of phase \
+               approach at its end, the pre-grasp pose: 26.4 mm away\n";
+    let o = classify(Some(2), out, None);
+    assert_eq!(o.verdict, Verdict::Refused);
+    assert!(o.text.contains("26.4 mm away"), "{}", o.text);
+}
+
+#[test]
 fn exit_2_for_anything_else_is_an_error_with_the_output_tail() {
     let out = "handarm-launch: error: preflight failed:\n- process \"plant-sim\": scene: object.radius: unknown field\n";
     let o = classify(Some(2), out, None);

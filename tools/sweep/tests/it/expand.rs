@@ -87,6 +87,18 @@ cases = [{{ label = "cylinder r3 h8", set = {{ "scene.object.shape" = "cylinder"
 }
 
 #[test]
+fn a_negative_value_keeps_its_sign_in_the_run_folder() {
+    let d = fixture("exp-sign");
+    let text = format!(
+        "{HEAD}[[matrix]]\nname = \"m\"\n[[matrix.axis]]\nname = \"x\"\n\
+         values = [-0.4, 0.4]\nset = [\"scene.object.mass\"]\n"
+    );
+    let runs = expand(&parse(&d, "s.toml", &text).unwrap());
+    assert_eq!(runs[0].slug, "001-xm0.4");
+    assert_eq!(runs[1].slug, "002-x0.4");
+}
+
+#[test]
 fn slugs_keep_only_file_name_characters() {
     assert_eq!(slugify("box 5x6x7 cm"), "box-5x6x7-cm");
     assert_eq!(slugify("  a//b  "), "a-b");
@@ -94,14 +106,23 @@ fn slugs_keep_only_file_name_characters() {
 }
 
 #[test]
-fn the_shipped_robustness_sweep_expands_to_24_and_7_runs() {
+fn the_shipped_robustness_sweep_expands_to_24_7_and_12_runs() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../sweeps/robustness.toml");
     let s = Sweep::load(&path).unwrap();
-    assert_eq!(s.matrices.len(), 2);
+    assert_eq!(s.matrices.len(), 3);
     let runs = expand(&s);
     let first: Vec<_> = runs.iter().filter(|r| r.matrix == 0).collect();
     let second: Vec<_> = runs.iter().filter(|r| r.matrix == 1).collect();
-    assert_eq!((first.len(), second.len()), (24, 7));
+    let third: Vec<_> = runs.iter().filter(|r| r.matrix == 2).collect();
+    assert_eq!((first.len(), second.len(), third.len()), (24, 7, 12));
+    // the poses: ok turned 0 to 0.4 rad (3 yaws at 2 places), refused or ok elsewhere
+    assert_eq!(third.iter().filter(|r| r.expect == Expect::Ok).count(), 6);
+    assert!(
+        third
+            .iter()
+            .filter(|r| r.label.starts_with("yaw=-"))
+            .all(|r| r.expect == Expect::OkOrRefused)
+    );
     // ok where mu >= 0.4 and mass <= 0.2: 5 x 3 cells
     let ok: Vec<&str> = first
         .iter()
