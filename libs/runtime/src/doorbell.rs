@@ -19,6 +19,7 @@
 //! | `master_pid` | the master's process id (stale boards of dead masters are removed) |
 //! | `pending` | acks still missing for the current tick; the master waits on it |
 //! | `master_asleep` | 1 while the master sleeps on `pending` (else the last ack need not wake it) |
+//! | `cpu` | the CPU the master runs on and its participants join (`u32::MAX`: none) |
 //! | `slots[i].owner` | participant id holding slot i (0: free), written by the master |
 //! | `slots[i].due` | tick the participant is due at, written before its wake |
 //! | `slots[i].acked` | last tick the participant acked |
@@ -30,7 +31,12 @@
 //! (still running, or spinning: [`Board::wait_acks`] may spin briefly before it sleeps).
 //! Each side writes its `asleep` word before it re-reads the futex word, and the other side
 //! changes the futex word before it reads `asleep` (all sequentially consistent), so at
-//! least one of them sees the other: no wake-up is lost.
+//! least one of them sees the other: no wake-up is lost. A spin yields the CPU between polls
+//! (`sched_yield`), since the peer it waits for may be queued on the same CPU.
+//!
+//! `cpu` is how a run keeps its hand-offs on one CPU (the `lockstep` module's *One CPU per
+//! run*); [`cpus_of_other_runs`] reads it from every other live board, so that a new master
+//! can take a CPU no other run uses.
 
 use std::fs::OpenOptions;
 use std::os::fd::AsRawFd;
@@ -40,12 +46,14 @@ use std::time::Duration;
 
 use crate::RuntimeError;
 
-/// Layout version of the board (`"hdmbell"` + version 2).
-pub(crate) const MAGIC: u64 = 0x6864_6d62_656c_6c02;
+/// Layout version of the board (`"hdmbell"` + version 3).
+pub(crate) const MAGIC: u64 = 0x6864_6d62_656c_6c03;
 /// Participants a lockstep run can have.
 pub(crate) const SLOTS: usize = 32;
 /// "Not yet" value of `due` and `acked`.
 const NEVER: u64 = u64::MAX;
+/// "None" value of `cpu`.
+const NO_CPU: u32 = u32::MAX;
 
 #[repr(C)]
 struct Slot {
@@ -63,7 +71,7 @@ struct Layout {
     master_pid: AtomicU32,
     pending: AtomicU32,
     master_asleep: AtomicU32,
-    _pad: u32,
+    cpu: AtomicU32,
     slots: [Slot; SLOTS],
 }
 
@@ -143,6 +151,7 @@ impl Board {
         l.dt_ns.store(dt_ns, Ordering::Relaxed);
         l.pending.store(0, Ordering::Relaxed);
         l.master_asleep.store(0, Ordering::Relaxed);
+        l.cpu.store(NO_CPU, Ordering::Relaxed);
         for s in &l.slots {
             s.owner.store(0, Ordering::Relaxed);
             s.due.store(NEVER, Ordering::Relaxed);
@@ -156,7 +165,10 @@ impl Board {
 
     /// Maps the board of `domain` if the master has created it (`None` before that).
     pub(crate) fn open(domain: &str) -> Result<Option<Self>, RuntimeError> {
-        let path = board_path(domain);
+        Self::open_path(board_path(domain))
+    }
+
+    fn open_path(path: PathBuf) -> Result<Option<Self>, RuntimeError> {
         let file = match OpenOptions::new().read(true).write(true).open(&path) {
             Ok(f) => f,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
@@ -183,6 +195,13 @@ impl Board {
         }
     }
 
+    /// Whether the process that created the board is alive.
+    fn master_alive(&self) -> bool {
+        let pid = self.layout().master_pid.load(Ordering::Relaxed);
+        // SAFETY: signal 0 only checks that the process exists.
+        pid != 0 && unsafe { libc::kill(pid as libc::pid_t, 0) } == 0
+    }
+
     fn layout(&self) -> &Layout {
         // SAFETY: `ptr` maps a whole `Layout` for the lifetime of `self`.
         unsafe { &*self.ptr }
@@ -191,6 +210,20 @@ impl Board {
     /// The tick period, ns.
     pub(crate) fn dt_ns(&self) -> u64 {
         self.layout().dt_ns.load(Ordering::Relaxed)
+    }
+
+    /// Master: the CPU the run's lockstep threads share (`None`: they are not confined).
+    /// Set before the first slot is assigned, so that a participant finding its slot sees it.
+    pub(crate) fn set_cpu(&self, cpu: Option<u32>) {
+        self.layout()
+            .cpu
+            .store(cpu.unwrap_or(NO_CPU), Ordering::Release);
+    }
+
+    /// The CPU the run's lockstep threads share, if the master chose one.
+    pub(crate) fn cpu(&self) -> Option<u32> {
+        let c = self.layout().cpu.load(Ordering::Acquire);
+        (c != NO_CPU).then_some(c)
     }
 
     /// The slot the master gave participant `id`, if any.
@@ -253,6 +286,7 @@ impl Board {
                 if t0.elapsed() >= spin {
                     break;
                 }
+                yield_cpu();
             }
         }
         l.master_asleep.store(1, Ordering::SeqCst);
@@ -300,6 +334,7 @@ impl Board {
                 if t0.elapsed() >= spin.min(wait) {
                     break;
                 }
+                yield_cpu();
             }
         }
         s.asleep.store(1, Ordering::SeqCst);
@@ -337,6 +372,31 @@ impl Drop for Board {
     }
 }
 
+/// The CPUs that the other live lockstep runs of the machine (every board in `/dev/shm`
+/// but `domain`'s, whose master is alive) confine themselves to, one entry per run: a new
+/// master picks a CPU no other run uses, so that runs side by side do not share one.
+pub(crate) fn cpus_of_other_runs(domain: &str) -> Vec<u32> {
+    let own = board_path(domain);
+    // a board's file name around its domain
+    let pattern = format!("{}lockstep", crate::shm_prefix("\0"));
+    let (head, tail) = pattern.split_once('\0').unwrap_or((&pattern, ""));
+    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+        return Vec::new();
+    };
+    dir.flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            p != &own
+                && p.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
+                    n.len() > head.len() + tail.len() && n.starts_with(head) && n.ends_with(tail)
+                })
+        })
+        .filter_map(|p| Board::open_path(p).ok().flatten())
+        .filter(|b| b.master_alive())
+        .filter_map(|b| b.cpu())
+        .collect()
+}
+
 /// Removes the board of `domain` if its master is dead (after a `kill -9` of plant-sim);
 /// true when a file was removed.
 pub(crate) fn remove_stale(domain: &str) -> bool {
@@ -350,11 +410,16 @@ pub(crate) fn remove_stale(domain: &str) -> bool {
             _ => false,
         };
     };
-    let pid = board.layout().master_pid.load(Ordering::Relaxed);
+    let alive = board.master_alive();
     drop(board);
-    // SAFETY: signal 0 only checks that the process exists.
-    let alive = pid != 0 && unsafe { libc::kill(pid as libc::pid_t, 0) } == 0;
     !alive && std::fs::remove_file(&path).is_ok()
+}
+
+/// Lets a thread runnable on this CPU run (a spinner sharing its CPU with the peer it waits
+/// for would otherwise hold the CPU that peer needs); returns at once when there is none.
+fn yield_cpu() {
+    // SAFETY: no arguments.
+    unsafe { libc::sched_yield() };
 }
 
 fn futex_wait(word: &AtomicU32, expected: u32, wait: Duration) {
@@ -477,6 +542,35 @@ mod tests {
         assert!(
             took < Duration::from_secs(5),
             "the spin missed the ring: {took:?}"
+        );
+    }
+
+    #[test]
+    fn a_new_master_sees_the_cpus_of_other_live_runs_only() {
+        let (a, b, dead) = (domain("cpu-a"), domain("cpu-b"), domain("cpu-dead"));
+        // CPU numbers no real run uses, so that runs of other tests do not interfere
+        let board_a = Board::create(&a, 1_000_000).unwrap();
+        board_a.set_cpu(Some(9001));
+        assert_eq!(board_a.cpu(), Some(9001));
+        let board_dead = Board::create(&dead, 1_000_000).unwrap();
+        board_dead.set_cpu(Some(9002));
+        board_dead
+            .layout()
+            .master_pid
+            .store(u32::MAX - 1, Ordering::Relaxed);
+        let board_b = Board::create(&b, 1_000_000).unwrap();
+        assert_eq!(board_b.cpu(), None, "a new board names no CPU");
+        let seen_by_b = cpus_of_other_runs(&b);
+        assert!(seen_by_b.contains(&9001), "{seen_by_b:?}");
+        assert!(
+            !seen_by_b.contains(&9002),
+            "a dead master's run: {seen_by_b:?}"
+        );
+        board_b.set_cpu(Some(9003));
+        let seen_by_a = cpus_of_other_runs(&a);
+        assert!(
+            seen_by_a.contains(&9003) && !seen_by_a.contains(&9001),
+            "its own board is not another run: {seen_by_a:?}"
         );
     }
 

@@ -16,6 +16,18 @@
 //! board (the last ack of a tick wakes the master); says bye on `sim/ack` on an orderly
 //! exit. Why a futex board and not iceoryx2 events: see the `doorbell` module.
 //!
+//! **One CPU per run.** The master confines its thread to one CPU and writes it on the board;
+//! each participant's thread joins it when it finds its slot, before its first tick. A tick's
+//! work is a chain of hand-offs (ring, cycle, ack), each only microseconds of compute: between
+//! threads of one CPU a hand-off is a context switch, while a wake-up of a thread on another,
+//! idle CPU waits for that CPU to leave its idle state (on a virtual machine, for the host to
+//! run it again), which costs more than the whole cycle. The master takes, of the CPUs it may
+//! use, the one the fewest other live lockstep runs of the machine use (the CPUs on their
+//! boards), preferring the one it is on, so that runs side by side spread. A participant whose
+//! thread is already confined to a single CPU (`taskset`, `--cpu`), or may not run on the
+//! master's, stays where it is. Threads a process started before it joined (the recorder's
+//! writer) are not moved. Placement changes no result: the input rules alone decide them.
+//!
 //! A master's loop (plant-sim), with its status through [`Process::supervise`]:
 //!
 //! ```no_run
@@ -76,6 +88,64 @@ fn batch_scheduling() {
     }
 }
 
+/// The CPUs the calling thread may run on (empty if the kernel does not say).
+fn allowed_cpus() -> Vec<u32> {
+    // SAFETY: a zeroed cpu_set_t is a valid empty set; the kernel fills at most its size.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .map(|c| c as u32)
+            .collect()
+    }
+}
+
+/// Confines the calling thread to `cpu`; false when the kernel refused.
+fn pin_thread(cpu: u32) -> bool {
+    // SAFETY: as in `allowed_cpus`; `cpu` is below CPU_SETSIZE (it came from a set).
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu as usize, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+    }
+}
+
+/// The master's choice of the CPU its run shares: among the CPUs the master may use, the
+/// one the fewest other live lockstep runs use, preferring the one it runs on.
+fn choose_cpu(domain: &str) -> Option<u32> {
+    // SAFETY: no arguments; -1 on failure.
+    let here = u32::try_from(unsafe { libc::sched_getcpu() }).ok();
+    pick_cpu(
+        &allowed_cpus(),
+        &crate::doorbell::cpus_of_other_runs(domain),
+        here,
+    )
+}
+
+/// Of `allowed`, the CPU that appears least often in `taken` (one entry per other run),
+/// then `here`, then the lowest.
+fn pick_cpu(allowed: &[u32], taken: &[u32], here: Option<u32>) -> Option<u32> {
+    allowed.iter().copied().min_by_key(|&c| {
+        (
+            taken.iter().filter(|&&t| t == c).count(),
+            Some(c) != here,
+            c,
+        )
+    })
+}
+
+/// A participant joins the CPU its master chose, unless its thread is already confined to
+/// one CPU (`taskset`, `--cpu`) or may not run there.
+fn join_cpu(cpu: u32) {
+    let allowed = allowed_cpus();
+    if allowed.len() > 1 && allowed.contains(&cpu) && !pin_thread(cpu) {
+        tracing::debug!(cpu, error = %std::io::Error::last_os_error(), "lockstep CPU refused");
+    }
+}
+
 /// Longest single wait slice, so that stop requests and timeouts are seen promptly.
 const SLICE: Duration = Duration::from_millis(20);
 /// Polling period while registering (no tick traffic yet).
@@ -126,6 +196,10 @@ impl LockstepMaster {
         let clock = rt.publisher::<SimClock>(&names.sim_clock())?;
         let board = Board::create(names.domain(), dt_ns)?;
         batch_scheduling();
+        // before any slot is assigned: a participant reads the CPU when it finds its slot
+        let cpu = choose_cpu(names.domain()).filter(|&c| pin_thread(c));
+        board.set_cpu(cpu);
+        tracing::debug!(?cpu, "lockstep CPU");
         Ok(Self {
             rt: rt.clone(),
             clock,
@@ -143,7 +217,8 @@ impl LockstepMaster {
     /// Lets [`Self::step`] spin up to `spin` for the acks before it sleeps (default zero).
     /// A spinning master answers an ack at once instead of after a wake-up (microseconds
     /// on a virtual machine), but holds a CPU the participants may need: worth it when the
-    /// participants have the other CPUs to themselves.
+    /// participants have the other CPUs to themselves. The spin yields its CPU between
+    /// polls, so that participants sharing it (see *One CPU per run*) still run.
     pub fn set_spin(&mut self, spin: Duration) {
         self.spin = spin;
     }
@@ -496,6 +571,9 @@ impl LockstepParticipant {
                     master_tick_rate_hz: 1e9 / master_dt.max(1) as f64,
                 });
             }
+            if let Some(cpu) = board.cpu() {
+                join_cpu(cpu);
+            }
             self.board = Some((board, slot));
         }
         Ok(())
@@ -546,6 +624,20 @@ impl LockstepParticipant {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_master_picks_the_cpu_the_fewest_other_runs_use_preferring_its_own() {
+        // no other run: the CPU it runs on
+        assert_eq!(pick_cpu(&[0, 1], &[], Some(1)), Some(1));
+        // another run on CPU 1: CPU 0, even though it runs on 1
+        assert_eq!(pick_cpu(&[0, 1], &[1], Some(1)), Some(0));
+        // one run on each: its own again; two on 0, one on 1: CPU 1
+        assert_eq!(pick_cpu(&[0, 1], &[0, 1], Some(0)), Some(0));
+        assert_eq!(pick_cpu(&[0, 1], &[0, 1, 0], Some(0)), Some(1));
+        // only CPUs it may use; its current CPU unknown: the lowest
+        assert_eq!(pick_cpu(&[2, 3], &[0, 1], None), Some(2));
+        assert_eq!(pick_cpu(&[], &[], Some(0)), None);
+    }
 
     #[test]
     fn a_participant_with_another_tick_rate_is_refused_before_its_first_tick() {

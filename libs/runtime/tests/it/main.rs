@@ -3,5 +3,6 @@
 //! test file; a new test file goes here as a module.
 
 mod common;
+mod lockstep;
 mod ports;
 mod processes;
