@@ -12,8 +12,9 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 /// The binaries the shipped launch files start.
-pub const BINARIES: [&str; 9] = [
+pub const BINARIES: [&str; 10] = [
     "handarm-launch",
+    "sim-fused",
     "plant-sim",
     "vllc-finger",
     "llc-finger",

@@ -4,6 +4,7 @@
 
 mod bad_input;
 mod faults;
+mod fused;
 mod hw_finger;
 mod layout;
 mod recording;

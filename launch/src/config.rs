@@ -20,7 +20,7 @@
 //!
 //! ```toml
 //! [run]
-//! clock = "lockstep"              # or "realtime"
+//! clock = "lockstep"              # or "fused", "realtime"
 //! robot_urdf = "../robots/handarm.urdf"
 //! scene = "../scenes/thesis.toml"
 //!
@@ -83,6 +83,9 @@ pub enum ClockMode {
     Realtime,
     /// plant-sim is the clock master; simulated time, deterministic.
     Lockstep,
+    /// Lockstep with every node that can (plant-sim, the VLLCs, the LLCs, mlc-master) in one
+    /// process, `sim-fused` (see [`crate::fused`]); each node still gets `--clock lockstep`.
+    Fused,
 }
 
 impl ClockMode {
@@ -90,8 +93,22 @@ impl ClockMode {
     pub fn as_arg(self) -> &'static str {
         match self {
             ClockMode::Realtime => "realtime",
-            ClockMode::Lockstep => "lockstep",
+            ClockMode::Lockstep | ClockMode::Fused => "lockstep",
         }
+    }
+
+    /// The mode's name, as the launch file writes it (`summary.json`'s `clock`).
+    pub fn name(self) -> &'static str {
+        match self {
+            ClockMode::Realtime => "realtime",
+            ClockMode::Lockstep => "lockstep",
+            ClockMode::Fused => "fused",
+        }
+    }
+
+    /// Whether the run is in simulated time (plant-sim is the clock master).
+    pub fn is_simulated(self) -> bool {
+        self != ClockMode::Realtime
     }
 }
 
@@ -307,7 +324,7 @@ impl LaunchFile {
                     )));
                 }
             }
-            if self.run.clock != ClockMode::Lockstep {
+            if !self.run.clock.is_simulated() {
                 continue;
             }
             let own = tick(p)?;

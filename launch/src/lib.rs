@@ -13,6 +13,8 @@
 //! - [`summary`]: merges the processes' end-of-run files into `summary.json` with how the
 //!   run ended and the verdict (task and truth), prints it.
 //! - [`preflight`]: every child's command line with `--check`, before anything starts.
+//! - [`fused`]: the one-process mode (`[run] clock = "fused"`): the nodes of the launch file
+//!   run in one `sim-fused` child.
 //!
 //! Exit codes ([`exit`]): 0 ok; 1 the task or the truth verdict failed; 2 bad input (launch
 //! file, command line, preflight, a domain already run by another launcher); 3 a process
@@ -42,6 +44,7 @@ pub fn __say(args: std::fmt::Arguments<'_>) {
 }
 
 pub mod config;
+pub mod fused;
 pub mod monitor;
 pub mod preflight;
 pub mod recording;
@@ -280,9 +283,10 @@ impl Report {
 /// The files a run leaves in its folder, removed before a reused folder's first child
 /// starts: a process that dies early must not leave the previous run's results looking
 /// like this run's (the logs are rewritten by each child anyway).
-pub const RESULT_FILES: [&str; 7] = [
+pub const RESULT_FILES: [&str; 8] = [
     "mlc-master.json",
     "plant-sim.json",
+    fused::REPORT_FILE,
     "summary.json",
     "loops.json",
     "pids",
@@ -361,6 +365,16 @@ pub fn lib_main(cli: Cli) -> Result<Report, LaunchError> {
             .unwrap_or_else(|| PathBuf::from(".")),
     };
     let bins = supervisor::binaries(&launch, &bin_dir)?;
+    // what starts: the launch file's processes, or in the one-process mode their nodes in
+    // one child (its binary is checked now too, before anything starts)
+    let started = match launch.run.clock {
+        ClockMode::Fused => {
+            let f = fused::fuse(&launch);
+            supervisor::binaries(&f, &bin_dir)?;
+            f
+        }
+        ClockMode::Realtime | ClockMode::Lockstep => launch.clone(),
+    };
     // The domain guard, before anything of the run exists: one launcher per domain.
     let _guard =
         handarm_runtime::LauncherLock::acquire(&domain).map_err(|e| LaunchError::DomainInUse {
@@ -410,12 +424,12 @@ pub fn lib_main(cli: Cli) -> Result<Report, LaunchError> {
     };
     let names: Vec<String> = launch.processes.iter().map(|p| p.name.clone()).collect();
     let mut monitor = Monitor::new(&opts.domain, &names, opts.echo)?;
-    let result = match Supervisor::start(&launch, &opts) {
+    let result = match Supervisor::start(&started, &opts) {
         Ok(mut sup) => {
             say!(
                 "started {} processes ({} clock, domain {}), logs in {}",
                 sup.pids().len(),
-                launch.run.clock.as_arg(),
+                launch.run.clock.name(),
                 opts.domain,
                 run_dir.display()
             );
@@ -443,6 +457,18 @@ pub fn lib_main(cli: Cli) -> Result<Report, LaunchError> {
     if let Err(e) = handarm_runtime::clean_domain(&opts.domain) {
         say!("cleaning domain {}: {e}", opts.domain);
     }
+    // a node that failed inside sim-fused is named as a process that died
+    let result = match result {
+        Err(LaunchError::EndedWithFailure { process, status })
+            if launch.run.clock == ClockMode::Fused && process == fused::SIM_FUSED =>
+        {
+            Err(match fused::node_failure(&run_dir) {
+                Some((process, status)) => LaunchError::ChildDied { process, status },
+                None => LaunchError::EndedWithFailure { process, status },
+            })
+        }
+        other => other,
+    };
     let (ended, outcome, error) = match result {
         Ok(RunOutcome::Completed) => (Ended::Completed, "completed".to_owned(), None),
         Ok(RunOutcome::Interrupted) => (Ended::StoppedBySignal, "interrupted".to_owned(), None),
@@ -457,12 +483,7 @@ pub fn lib_main(cli: Cli) -> Result<Report, LaunchError> {
             (ended, format!("failed: {e}"), Some(e))
         }
     };
-    let doc = summary::collect(
-        &run_dir,
-        launch.run.clock.as_arg(),
-        &outcome,
-        ended.as_str(),
-    );
+    let doc = summary::collect(&run_dir, launch.run.clock.name(), &outcome, ended.as_str());
     summary::write(&run_dir, &doc, &loops)?;
     handarm_runtime::print_quiet(format_args!("{}", summary::render(&doc, &loops, wall_s)));
     for (name, reason) in safe {

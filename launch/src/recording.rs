@@ -97,7 +97,7 @@ pub fn add_recorder(launch: &mut LaunchFile, launch_path: &Path) {
     }
     let rate_hz = match launch.run.clock {
         ClockMode::Realtime => REALTIME_HZ,
-        ClockMode::Lockstep => {
+        ClockMode::Lockstep | ClockMode::Fused => {
             let master = launch.processes.iter().find(|p| is_master(p));
             let tick = master
                 .and_then(|m| flag_value(&m.args, "--tick-rate"))
@@ -107,7 +107,7 @@ pub fn add_recorder(launch: &mut LaunchFile, launch_path: &Path) {
             tick / DRAIN_TICKS
         }
     };
-    if launch.run.clock == ClockMode::Lockstep {
+    if launch.run.clock.is_simulated() {
         let others: Vec<String> = launch
             .processes
             .iter()

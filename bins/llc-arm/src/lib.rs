@@ -17,7 +17,7 @@
 //! Modules: [`config`] (the `--config` TOML), [`law`] (the pure cycle, unit-tested in a
 //! kinematic loop), [`LlcArm`] (the runtime's LLC shell over [`ArmCore`]: ports + the cycle
 //! the runtime calls), [`run`] (what `main` does: the runtime's `run_llc` over the arm law,
-//! `--check` included).
+//! `--check` included), [`node`] (the same shell as a node of a process that runs several).
 
 pub mod config;
 mod error;
@@ -25,8 +25,8 @@ pub mod law;
 
 use handarm_model::{HandArm, shipped_toml, shipped_urdf};
 use handarm_msgs::{ArmJointState, ArmJointVelRef, Header, PalmGoal, PalmState, Pose, Twist};
-use handarm_runtime::llc::{LlcFiles, LlcShell, LlcTask, LlcTopics, run_llc};
-use handarm_runtime::{Args, Health, InputKind, RangeCheck, RunSummary};
+use handarm_runtime::llc::{LlcFiles, LlcNode, LlcShell, LlcTask, LlcTopics, llc_node, run_llc};
+use handarm_runtime::{Args, Health, InputKind, RangeCheck, RunSummary, Runtime, StopFlag};
 
 pub use config::{Config, Safety};
 pub use error::LlcArmError;
@@ -119,11 +119,52 @@ pub fn run(cli: &Cli) -> Result<RunSummary, LlcArmError> {
         &cli.rt,
         &cli.files,
         DEFAULT_RATE_HZ,
-        |config: &Config| {
-            let (urdf, tendons) = cli.files.robot_or(shipped_urdf, shipped_toml);
-            ArmCore::new(&HandArm::load(&urdf, &tendons)?, config)
-        },
+        |config: &Config| setup(cli, config),
     )
+}
+
+/// llc-arm as a node of a process that runs several (`handarm_runtime::fused`): the same
+/// config, robot and law as [`run`], its ports on `rt`.
+pub fn node(cli: &Cli, rt: &Runtime, stop: StopFlag) -> Result<LlcNode<ArmCore>, LlcArmError> {
+    llc_node(
+        PROCESS_NAME,
+        &cli.rt,
+        &cli.files,
+        DEFAULT_RATE_HZ,
+        rt,
+        stop,
+        |config: &Config| setup(cli, config),
+    )
+}
+
+/// [`node`] on `robot`, the description loaded from [`robot_files`] of `cli` (a process that
+/// runs several nodes loads it once for all of them).
+pub fn node_on(
+    cli: &Cli,
+    rt: &Runtime,
+    stop: StopFlag,
+    robot: &HandArm,
+) -> Result<LlcNode<ArmCore>, LlcArmError> {
+    llc_node(
+        PROCESS_NAME,
+        &cli.rt,
+        &cli.files,
+        DEFAULT_RATE_HZ,
+        rt,
+        stop,
+        |config: &Config| ArmCore::new(robot, config),
+    )
+}
+
+/// The robot description files of `cli`: the URDF and the tendon TOML.
+pub fn robot_files(cli: &Cli) -> (std::path::PathBuf, std::path::PathBuf) {
+    cli.files.robot_or(shipped_urdf, shipped_toml)
+}
+
+/// The arm law on the robot description of `cli`.
+fn setup(cli: &Cli, config: &Config) -> Result<ArmCore, LlcArmError> {
+    let (urdf, tendons) = robot_files(cli);
+    ArmCore::new(&HandArm::load(&urdf, &tendons)?, config)
 }
 
 #[cfg(test)]

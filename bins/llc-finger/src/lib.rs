@@ -18,7 +18,8 @@
 //! Modules: [`config`] (the `--config` TOML), [`law`] (the pure cycle, unit-tested in a
 //! kinematic loop), [`LlcFinger`] (the runtime's LLC shell over [`FingerCore`]: ports + the
 //! cycle the runtime calls), [`run`] (what `main` does: the runtime's `run_llc` over the
-//! finger law, `--check` included).
+//! finger law, `--check` included), [`node`] (the same shell as a node of a process that
+//! runs several).
 
 pub mod config;
 mod error;
@@ -26,8 +27,8 @@ pub mod law;
 
 use handarm_model::{HandArm, shipped_toml, shipped_urdf};
 use handarm_msgs::{FingerJointState, FingerJointVelRef, FingertipRef, FingertipState, Header};
-use handarm_runtime::llc::{LlcFiles, LlcShell, LlcTask, LlcTopics, run_llc};
-use handarm_runtime::{Args, Health, InputKind, RunSummary};
+use handarm_runtime::llc::{LlcFiles, LlcNode, LlcShell, LlcTask, LlcTopics, llc_node, run_llc};
+use handarm_runtime::{Args, Health, InputKind, RunSummary, Runtime, StopFlag};
 
 pub use config::{Config, Safety};
 pub use error::LlcFingerError;
@@ -116,17 +117,67 @@ impl LlcTask for FingerCore {
 /// What `main` does: load config and robot (with `--check`, stop there), join the domain
 /// as `llc-finger-<i>`, run until SIGINT/SIGTERM (or the lockstep master leaves).
 pub fn run(cli: &Cli) -> Result<RunSummary, LlcFingerError> {
-    let finger = usize::from(cli.finger);
-    let name = process_name(finger);
+    let name = process_name(usize::from(cli.finger));
     run_llc(
         &name,
         &cli.rt,
         &cli.files,
         DEFAULT_RATE_HZ,
-        |config: &Config| {
-            let (urdf, tendons) = cli.files.robot_or(shipped_urdf, shipped_toml);
-            FingerCore::new(&HandArm::load(&urdf, &tendons)?, finger, config)
-        },
+        |config: &Config| setup(cli, config),
+    )
+}
+
+/// llc-finger i as a node of a process that runs several (`handarm_runtime::fused`): the
+/// same config, robot and law as [`run`], its ports on `rt`.
+pub fn node(
+    cli: &Cli,
+    rt: &Runtime,
+    stop: StopFlag,
+) -> Result<LlcNode<FingerCore>, LlcFingerError> {
+    let name = process_name(usize::from(cli.finger));
+    llc_node(
+        &name,
+        &cli.rt,
+        &cli.files,
+        DEFAULT_RATE_HZ,
+        rt,
+        stop,
+        |config: &Config| setup(cli, config),
+    )
+}
+
+/// [`node`] on `robot`, the description loaded from [`robot_files`] of `cli` (a process that
+/// runs several nodes loads it once for all of them).
+pub fn node_on(
+    cli: &Cli,
+    rt: &Runtime,
+    stop: StopFlag,
+    robot: &HandArm,
+) -> Result<LlcNode<FingerCore>, LlcFingerError> {
+    let name = process_name(usize::from(cli.finger));
+    llc_node(
+        &name,
+        &cli.rt,
+        &cli.files,
+        DEFAULT_RATE_HZ,
+        rt,
+        stop,
+        |config: &Config| FingerCore::new(robot, usize::from(cli.finger), config),
+    )
+}
+
+/// The robot description files of `cli`: the URDF and the tendon TOML.
+pub fn robot_files(cli: &Cli) -> (std::path::PathBuf, std::path::PathBuf) {
+    cli.files.robot_or(shipped_urdf, shipped_toml)
+}
+
+/// Finger i's law on the robot description of `cli`.
+fn setup(cli: &Cli, config: &Config) -> Result<FingerCore, LlcFingerError> {
+    let (urdf, tendons) = robot_files(cli);
+    FingerCore::new(
+        &HandArm::load(&urdf, &tendons)?,
+        usize::from(cli.finger),
+        config,
     )
 }
 

@@ -24,8 +24,8 @@
 //! force from the load and the hand's capacity), [`sequencer`] (the pure phase logic,
 //! unit-tested in a kinematic loop), [`grasp_watch`], [`summary`] (the JSON).
 
-mod error;
 pub mod arm_reach;
+mod error;
 pub mod grasp_force;
 pub mod grasp_watch;
 pub mod sequencer;
@@ -41,8 +41,8 @@ use handarm_msgs::{
     TaskState, Twist,
 };
 use handarm_runtime::{
-    Args, Flow, Health, Input, InputKind, Process, Publisher, Runtime, RuntimeError, Subscriber,
-    Tick,
+    Args, Flow, Health, Input, InputKind, Process, Publisher, Runtime, RuntimeError, StopFlag,
+    Subscriber, Tick,
 };
 use nalgebra::{Isometry3, Vector3};
 
@@ -387,6 +387,22 @@ fn check_flags(cli: &Cli) -> Result<(), MlcMasterError> {
 /// signal), write the summary.
 pub fn run(cli: &Cli) -> Result<Outcome, MlcMasterError> {
     handarm_runtime::init_tracing(cli.rt.log_format)?;
+    let seq = sequencer(cli)?;
+    if cli.rt.check {
+        handarm_runtime::eprintln_quiet!("{PROCESS_NAME}: inputs valid");
+        return Ok(Outcome::Checked);
+    }
+    let mut process = Process::new(PROCESS_NAME, &cli.rt)?;
+    let mut mlc = open(cli, process.runtime(), seq)?;
+    let rate = cli.rt.rate_or(DEFAULT_RATE_HZ);
+    let summary = process.run(rate, |tick, health| mlc.cycle(tick, health))?;
+    tracing::info!(cycles = summary.cycles, safe = ?summary.safe, status = ?mlc.sequencer().status(), "mlc-master stopped");
+    outcome(cli, &mlc)
+}
+
+/// Everything [`run`] does before it joins the domain: the task file, the grasp force from
+/// the load and the check that the hand can apply it, the sequencer, the flags' bounds.
+pub fn sequencer(cli: &Cli) -> Result<Sequencer, MlcMasterError> {
     let task = Task::load(&cli.task)?;
     let urdf = cli
         .robot_urdf
@@ -412,23 +428,57 @@ pub fn run(cli: &Cli) -> Result<Outcome, MlcMasterError> {
     let ff = cli.feed_forward.map(|f| f == OnOff::On);
     let seq = Sequencer::new(task, ff)?.with_grasp_force(plan.normal_force);
     check_flags(cli)?;
-    if cli.rt.check {
-        handarm_runtime::eprintln_quiet!("{PROCESS_NAME}: inputs valid");
-        return Ok(Outcome::Checked);
-    }
-    let mut process = Process::new(PROCESS_NAME, &cli.rt)?;
+    Ok(seq)
+}
+
+/// The MLC of `seq` on its ports on `rt`, with the freshness bound and start-up grace of
+/// `cli`.
+fn open(cli: &Cli, rt: &Runtime, seq: Sequencer) -> Result<MlcMaster, MlcMasterError> {
     let ms = 1_000_000;
-    let mut mlc = MlcMaster::new(
-        process.runtime(),
-        seq,
-        cli.max_age_ms * ms,
-        cli.startup_grace_ms * ms,
-    )?;
-    let rate = cli.rt.rate_or(DEFAULT_RATE_HZ);
-    tracing::info!(rate_hz = rate, clock = ?cli.rt.clock, domain = %cli.rt.domain,
+    let mlc = MlcMaster::new(rt, seq, cli.max_age_ms * ms, cli.startup_grace_ms * ms)?;
+    tracing::info!(rate_hz = cli.rt.rate_or(DEFAULT_RATE_HZ), clock = ?cli.rt.clock, domain = %cli.rt.domain,
         feed_forward = mlc.sequencer().feed_forward(), "mlc-master running");
-    let summary = process.run(rate, |tick, health| mlc.cycle(tick, health))?;
-    tracing::info!(cycles = summary.cycles, safe = ?summary.safe, status = ?mlc.sequencer().status(), "mlc-master stopped");
+    Ok(mlc)
+}
+
+/// mlc-master as a node of a process that runs several (`handarm_runtime::fused`): its
+/// process frame and its ports on the shared runtime, and its rate.
+#[derive(Debug)]
+pub struct MlcNode {
+    /// The node's process frame on the shared runtime.
+    pub process: Process,
+    /// The ports and the sequencer: [`MlcMaster::cycle`] is what runs each period.
+    pub mlc: MlcMaster,
+    /// The cycle rate, Hz.
+    pub rate_hz: f64,
+}
+
+/// What [`run`] does up to joining the domain, then the node on `rt` instead of a process
+/// of its own. After the run, [`outcome`] writes the summary.
+pub fn node(cli: &Cli, rt: &Runtime, stop: StopFlag) -> Result<MlcNode, MlcMasterError> {
+    node_from(cli, rt, stop, sequencer(cli)?)
+}
+
+/// [`node`] on the sequencer [`sequencer`] made of `cli` (a process that runs several nodes
+/// makes it while it builds the others).
+pub fn node_from(
+    cli: &Cli,
+    rt: &Runtime,
+    stop: StopFlag,
+    seq: Sequencer,
+) -> Result<MlcNode, MlcMasterError> {
+    let process = Process::on_runtime(PROCESS_NAME, &cli.rt, rt, stop)?;
+    let mlc = open(cli, process.runtime(), seq)?;
+    Ok(MlcNode {
+        process,
+        mlc,
+        rate_hz: cli.rt.rate_or(DEFAULT_RATE_HZ),
+    })
+}
+
+/// How the run of `mlc` ended; a finished task (done or failed) writes
+/// `<run-dir>/mlc-master.json`.
+pub fn outcome(cli: &Cli, mlc: &MlcMaster) -> Result<Outcome, MlcMasterError> {
     let s = mlc.sequencer().summary();
     Ok(match mlc.sequencer().status() {
         Status::Done => {

@@ -9,9 +9,11 @@
 //! It never stalls a control loop:
 //! - it subscribes through [`Tap`]s (buffer [`TAP_BUFFER`]), which never block a publisher;
 //! - lockstep: it is a participant with a period of [`DRAIN_TICKS`] ticks, so the master
-//!   waits for it only every 20th tick; at each of its ticks it copies what the taps hold
-//!   into a batch and acks at once; JSON encoding, compression and file writes happen in the
-//!   [`writer`] thread;
+//!   waits for it only every 20th tick; it is an observer
+//!   ([`Process::observe_lockstep`]): it acks each of its ticks as it begins, then copies
+//!   what the taps hold into a batch while the others compute (the master waits for it at
+//!   its next tick, so a drain finds at most two periods of samples in a tap); JSON
+//!   encoding, compression and file writes happen in the [`writer`] thread;
 //! - real time: it drains at [`REALTIME_HZ`] on absolute deadlines, drain loop and writer
 //!   thread under `SCHED_IDLE`, compression in the writer thread (no zstd workers at normal
 //!   priority; see [`writer`]).
@@ -256,113 +258,180 @@ pub fn check(cli: &Cli) -> Result<(), RecorderError> {
 
 /// Records a run until SIGINT/SIGTERM (or, lockstep, the master going away).
 pub fn run(cli: &Cli) -> Result<RecordingStats, RecorderError> {
-    let Inputs {
-        tree,
-        scene,
-        attachments,
-        rate,
-    } = inputs(cli)?;
-    let clock = cli.rt.clock;
-
+    let inputs = inputs(cli)?;
     let mut p = Process::new(PROCESS_NAME, &cli.rt)?;
-    let rt = p.runtime().clone();
-    let mut procs: Vec<&str> = cli.processes.iter().map(String::as_str).collect();
-    if !procs.contains(&PROCESS_NAME) {
-        procs.push(PROCESS_NAME);
-    }
-    let specs = channels(rt.names(), &procs);
-    let mut sources: Vec<Box<dyn Source>> = Vec::with_capacity(specs.len());
-    for s in &specs {
-        sources.push(s.msg.visit(OpenTap {
-            rt: &rt,
-            service: &s.service,
-        })?);
-    }
-    let out = cli
-        .out
-        .clone()
-        .unwrap_or_else(|| cli.run_dir.join(RECORDING_FILE));
-    let run_meta = BTreeMap::from([
-        (
-            "launch".to_owned(),
-            cli.launch
-                .as_ref()
-                .map(|p| p.display().to_string())
-                .unwrap_or_default(),
-        ),
-        ("clock".to_owned(), format!("{clock:?}").to_lowercase()),
-        ("domain".to_owned(), cli.rt.domain.clone()),
-        ("urdf_path".to_owned(), cli.robot_urdf.display().to_string()),
-        ("tf_rate_hz".to_owned(), cli.tf_rate.to_string()),
-        ("drain_rate_hz".to_owned(), rate.to_string()),
-        ("tap_buffer".to_owned(), TAP_BUFFER.to_string()),
-    ]);
-    let handle = writer::spawn(writer::WriterSetup {
-        path: out.clone(),
-        channels: specs.clone(),
-        tree,
-        scene,
-        tf_period_ns: (1e9 / cli.tf_rate.max(1e-3)).round() as u64,
-        run: run_meta,
-        attachments,
-        lockstep: clock == ClockMode::Lockstep,
-    })?;
-    std::fs::write(cli.run_dir.join(READY_FILE), format!("{}\n", out.display())).map_err(
-        |source| RecorderError::Io {
-            path: cli.run_dir.join(READY_FILE),
-            what: "writing",
-            source,
-        },
-    )?;
-    tracing::info!(channels = specs.len(), rate_hz = rate, file = %out.display(), "recording");
-    if clock == ClockMode::Realtime {
+    // lockstep: each ring is acked at once, the drain runs while the others compute
+    p.observe_lockstep();
+    let mut node = RecorderNode::open(cli, inputs, p.runtime())?;
+    if cli.rt.clock == ClockMode::Realtime {
         // after the writer thread started (it sets its own, lower, class)
         writer::lower_priority(writer::Priority::Idle);
     }
+    let result = p.run(node.rate_hz(), |tick, _health| node.cycle(tick));
+    // Whatever ended the loop, the file is completed: the last samples (the other
+    // processes' final status among them), the counts, the summary.
+    let stats = node.finish();
+    drop(p);
+    let stats = stats?;
+    result?;
+    Ok(stats)
+}
 
-    let drain_all = |sources: &mut Vec<Box<dyn Source>>, batch: &mut Vec<Rec>| {
-        for (i, s) in sources.iter_mut().enumerate() {
+/// The recorder on its taps: [`RecorderNode::cycle`] is what its process runs each period
+/// ([`run`]); a process that runs several nodes runs it beside them, its taps then fed in
+/// that process ([`Runtime::deliver_in_process`]).
+pub struct RecorderNode {
+    sources: Vec<Box<dyn Source>>,
+    handle: writer::WriterHandle,
+    run_dir: PathBuf,
+    clock: ClockMode,
+    rate: f64,
+    send_err: Option<RecorderError>,
+}
+
+impl std::fmt::Debug for RecorderNode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RecorderNode")
+            .field("channels", &self.sources.len())
+            .field("rate", &self.rate)
+            .finish_non_exhaustive()
+    }
+}
+
+impl RecorderNode {
+    /// Loads what [`run`] loads (the `--check` inputs), opens a tap per channel on `rt`,
+    /// starts the writer thread and writes `<run-dir>/recorder.ready`.
+    pub fn new(cli: &Cli, rt: &Runtime) -> Result<Self, RecorderError> {
+        Self::open(cli, inputs(cli)?, rt)
+    }
+
+    fn open(cli: &Cli, inputs: Inputs, rt: &Runtime) -> Result<Self, RecorderError> {
+        let Inputs {
+            tree,
+            scene,
+            attachments,
+            rate,
+        } = inputs;
+        let clock = cli.rt.clock;
+        let mut procs: Vec<&str> = cli.processes.iter().map(String::as_str).collect();
+        if !procs.contains(&PROCESS_NAME) {
+            procs.push(PROCESS_NAME);
+        }
+        let specs = channels(rt.names(), &procs);
+        let mut sources: Vec<Box<dyn Source>> = Vec::with_capacity(specs.len());
+        for s in &specs {
+            sources.push(s.msg.visit(OpenTap {
+                rt,
+                service: &s.service,
+            })?);
+        }
+        let out = cli
+            .out
+            .clone()
+            .unwrap_or_else(|| cli.run_dir.join(RECORDING_FILE));
+        let run_meta = BTreeMap::from([
+            (
+                "launch".to_owned(),
+                cli.launch
+                    .as_ref()
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_default(),
+            ),
+            ("clock".to_owned(), format!("{clock:?}").to_lowercase()),
+            ("domain".to_owned(), cli.rt.domain.clone()),
+            ("urdf_path".to_owned(), cli.robot_urdf.display().to_string()),
+            ("tf_rate_hz".to_owned(), cli.tf_rate.to_string()),
+            ("drain_rate_hz".to_owned(), rate.to_string()),
+            ("tap_buffer".to_owned(), TAP_BUFFER.to_string()),
+        ]);
+        let handle = writer::spawn(writer::WriterSetup {
+            path: out.clone(),
+            channels: specs.clone(),
+            tree,
+            scene,
+            tf_period_ns: (1e9 / cli.tf_rate.max(1e-3)).round() as u64,
+            run: run_meta,
+            attachments,
+            lockstep: clock == ClockMode::Lockstep,
+        })?;
+        std::fs::write(cli.run_dir.join(READY_FILE), format!("{}\n", out.display())).map_err(
+            |source| RecorderError::Io {
+                path: cli.run_dir.join(READY_FILE),
+                what: "writing",
+                source,
+            },
+        )?;
+        tracing::info!(channels = specs.len(), rate_hz = rate, file = %out.display(), "recording");
+        Ok(Self {
+            sources,
+            handle,
+            run_dir: cli.run_dir.clone(),
+            clock,
+            rate,
+            send_err: None,
+        })
+    }
+
+    /// The drain rate, Hz.
+    pub fn rate_hz(&self) -> f64 {
+        self.rate
+    }
+
+    fn drain_all(&mut self, batch: &mut Vec<Rec>) -> Result<(), RuntimeError> {
+        for (i, s) in self.sources.iter_mut().enumerate() {
             s.drain(i as u16, batch)?;
         }
-        Ok::<_, RuntimeError>(())
-    };
-    let mut send_err = None;
-    let result = p.run(rate, |tick, _health| {
-        let mut batch = handle.buffer();
-        drain_all(&mut sources, &mut batch)?;
+        Ok(())
+    }
+
+    /// One drain: what the taps hold goes to the writer as one batch (in lockstep, holding
+    /// back the samples stamped at or after the tick); [`Flow::Stop`] once the writer has
+    /// failed (the error comes from [`RecorderNode::finish`]).
+    pub fn cycle(&mut self, tick: &handarm_runtime::Tick) -> Result<Flow, RuntimeError> {
+        let mut batch = self.handle.buffer();
+        self.drain_all(&mut batch)?;
         let hold = (tick.mode == ClockMode::Lockstep).then_some(tick.t_ns);
-        if let Err(e) = handle.send(batch, hold) {
-            send_err = Some(e);
+        if let Err(e) = self.handle.send(batch, hold) {
+            self.send_err = Some(e);
             return Ok(Flow::Stop);
         }
         Ok(Flow::Continue)
-    });
-    // Whatever ended the loop, the file is completed: the last samples (the other
-    // processes' final status among them), the counts, the summary.
-    let mut batch = handle.buffer();
-    let last = drain_all(&mut sources, &mut batch);
-    let sent = handle.send(batch, None);
-    let lost: Vec<u64> = sources.iter().map(|s| s.lost()).collect();
-    let stats = handle.finish(lost, summary_text(&cli.run_dir, clock));
-    let _ = std::fs::remove_file(cli.run_dir.join(READY_FILE));
-    drop(sources);
-    drop(p);
-    let stats = stats?;
-    for c in stats.channels.iter().filter(|c| c.lost > 0) {
-        tracing::warn!(topic = %c.topic, lost = c.lost, written = c.written, "samples lost");
     }
-    tracing::info!(
-        file = %stats.path.display(),
-        messages = stats.messages(),
-        tf = stats.tf_messages,
-        lost = stats.lost(),
-        "recording written"
-    );
-    if let Some(e) = send_err {
-        return Err(e);
+
+    /// Completes the file: a last drain, the counts, the summary of the run folder (read
+    /// now: call it after the other nodes wrote theirs); removes `recorder.ready`.
+    pub fn finish(mut self) -> Result<RecordingStats, RecorderError> {
+        let mut batch = self.handle.buffer();
+        let last = self.drain_all(&mut batch);
+        let sent = self.handle.send(batch, None);
+        let lost: Vec<u64> = self.sources.iter().map(|s| s.lost()).collect();
+        let Self {
+            sources,
+            handle,
+            run_dir,
+            clock,
+            send_err,
+            ..
+        } = self;
+        let stats = handle.finish(lost, summary_text(&run_dir, clock));
+        let _ = std::fs::remove_file(run_dir.join(READY_FILE));
+        drop(sources);
+        let stats = stats?;
+        for c in stats.channels.iter().filter(|c| c.lost > 0) {
+            tracing::warn!(topic = %c.topic, lost = c.lost, written = c.written, "samples lost");
+        }
+        tracing::info!(
+            file = %stats.path.display(),
+            messages = stats.messages(),
+            tf = stats.tf_messages,
+            lost = stats.lost(),
+            "recording written"
+        );
+        if let Some(e) = send_err {
+            return Err(e);
+        }
+        last?;
+        sent?;
+        Ok(stats)
     }
-    result?;
-    last?;
-    sent?;
-    Ok(stats)
 }

@@ -201,6 +201,13 @@ impl std::fmt::Debug for WriterHandle {
 
 type Mcap = mcap::Writer<BufWriter<File>>;
 
+/// This thread's time on a CPU so far (`/proc/thread-self/schedstat`), s.
+fn thread_cpu_s() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: u64 = text.split_whitespace().next()?.parse().ok()?;
+    Some(ns as f64 * 1e-9)
+}
+
 /// Diagnostic only, for splitting the recorder's cost on the control loops (the overhead
 /// bench run with `HANDARM_RECORDER_DIAG` set): what the writer does with the samples. Never
 /// set in a real run; an unknown value is the full recording.
@@ -400,7 +407,12 @@ pub fn spawn(setup: WriterSetup) -> Result<WriterHandle, RecorderError> {
             if idle {
                 lower_priority(Priority::Idle);
             }
-            state.run(rx, back)
+            let stats = state.run(rx, back);
+            // where the recorder's CPU time goes (JSON, compression): for the benchmarks
+            if let Some(cpu_s) = thread_cpu_s() {
+                tracing::info!(cpu_s, "writer thread done");
+            }
+            stats
         })
         .map_err(|source| RecorderError::Io {
             path: path.clone(),

@@ -11,14 +11,14 @@
 use std::path::PathBuf;
 
 use handarm_dynamixel::BusConfig;
-use handarm_model::HandArm;
+use handarm_model::{FingerTendons, HandArm};
 use handarm_msgs::{FingerJointState, FingerJointVelRef, Header, TendonState};
 use handarm_runtime::{
-    Args, ClockMode, Flow, Input, InputKind, Process, RunSummary, Runtime, RuntimeError,
-    init_tracing,
+    Args, ClockMode, Flow, Health, Input, InputKind, Process, Publisher, RunSummary, Runtime,
+    RuntimeError, Tick, init_tracing,
 };
 
-use crate::cycle::{FingerVllc, guard, run_cycle};
+use crate::cycle::{FingerVllc, Guarded, guard, run_cycle};
 use crate::dynamixel::DxlFinger;
 use crate::hardware::{FingerHardware, REF_INPUT};
 use crate::joint_sensors::WithJointSensors;
@@ -182,64 +182,12 @@ where
     F: FnOnce(&Runtime, usize, &SafetyConfig) -> Result<H, VllcError>,
 {
     init_tracing(cli.rt.log_format)?;
-    let finger = cli.finger;
-    if finger >= 4 {
-        return Err(VllcError::Finger { finger });
-    }
-    let config = Config::load_or_default(cli.config.as_deref())?;
-    let model = HandArm::load(&cli.robot_urdf, &cli.robot_tendons)?;
-    let mut core = FingerVllc::from_model(&model, finger, &config)?;
-    let tendons = model.tendons[finger].clone();
-    let s = &config.safety;
-
-    let mut process = Process::new(&process_name(finger), &cli.rt)?;
-    let rt = process.runtime();
-    let names = rt.names().clone();
-    let mut hw = guard(open(rt, finger, s)?, &model, finger, &config);
-    let ref_sub =
-        rt.subscriber::<FingerJointVelRef>(&names.finger_joint_vel_ref(finger), InputKind::Peer)?;
-    let mut refs = Input::new(ref_sub, REF_INPUT, secs_to_ns(s.ref_max_age_s))
-        .with_startup_grace(secs_to_ns(s.startup_grace_s));
-    let mut joint_pub = rt.publisher::<FingerJointState>(&names.finger_joint_state(finger))?;
-    let mut tendon_pub = rt.publisher::<TendonState>(&names.finger_tendon_state(finger))?;
-
-    let rate = cli.rt.rate_or(DEFAULT_RATE_HZ);
-    tracing::info!(
-        finger,
-        rate,
-        backend = hw.backend(),
-        config = ?cli.config,
-        "vllc-finger starting"
-    );
-    hw.enable(0)?;
-    let mut last_t_ns = 0;
-    let summary = process.run(rate, |tick, health| {
-        last_t_ns = tick.t_ns;
-        let q_dot_ref = refs.read(tick, health)?.map(|r| r.q_dot_ref_vec());
-        let out = run_cycle(&mut hw, &mut core, tick, q_dot_ref.as_ref(), health)
-            .map_err(|e| to_runtime(e, tick.k))?;
-        if let Some((q, q_dot)) = out.joints {
-            let mut s = FingerJointState::new(Header::default(), finger as u32, &q, &q_dot);
-            if let Some(law) = &out.law {
-                // (4.63): what the tensions put on the joints, for the fingertip force
-                s = s.with_tendon_torque(&tendons.joint_torque(&law.tension));
-            }
-            joint_pub.publish_at(tick, s)?;
-        }
-        if let Some(law) = out.law {
-            let s = TendonState {
-                finger: finger as u32,
-                pretension_active: u32::from(law.pretension_active),
-                elongation: law.elongation.into(),
-                tension: law.tension.into(),
-                ..Default::default()
-            };
-            tendon_pub.publish_at(tick, s)?;
-        }
-        Ok(Flow::Continue)
-    });
+    let loaded = Loaded::load(cli)?;
+    let mut process = Process::new(&process_name(cli.finger), &cli.rt)?;
+    let mut node = VllcNode::new(cli, loaded, process.runtime(), open)?;
+    let summary = process.run(node.rate_hz(), |tick, health| node.cycle(tick, health));
     // Power off on every exit path; a failed run's error wins over a failed disable.
-    let disabled = hw.disable(last_t_ns);
+    let disabled = node.close();
     let summary = summary?;
     disabled?;
     tracing::info!(
@@ -249,4 +197,195 @@ where
         "vllc-finger stopped"
     );
     Ok(summary)
+}
+
+/// The simulated finger's VLLC as a node of a process that runs several
+/// ([`handarm_runtime::fused`]): the config and the robot of `cli` loaded and checked as
+/// [`run`] does, its ports on `rt`. Only the simulated backend runs this way (a servo bus
+/// runs in real time only). The caller runs [`VllcNode::cycle`] under its
+/// [`Process`](handarm_runtime::Process) and calls [`VllcNode::close`] at the end.
+pub fn sim_node(cli: &Cli, rt: &Runtime) -> Result<VllcNode<SimFinger>, VllcError> {
+    sim_node_from(cli, Loaded::load(cli)?, rt)
+}
+
+/// [`sim_node`] from what is already loaded (a process that runs several nodes loads the
+/// robot once for all of them: [`Loaded::with_robot`]).
+pub fn sim_node_from(
+    cli: &Cli,
+    loaded: Loaded,
+    rt: &Runtime,
+) -> Result<VllcNode<SimFinger>, VllcError> {
+    if loaded.config.hardware.backend != Backend::Sim {
+        return Err(VllcError::Hardware {
+            finger: cli.finger,
+            backend: "dynamixel",
+            what: "a servo bus runs in real time only, not in one process with the plant".into(),
+        });
+    }
+    VllcNode::new(cli, loaded, rt, |rt, finger, safety| {
+        SimFinger::new(
+            rt,
+            finger,
+            secs_to_ns(safety.sensor_max_age_s),
+            secs_to_ns(safety.startup_grace_s),
+        )
+    })
+}
+
+/// What a VLLC needs before it opens a port: the config, the robot and the finger's law.
+#[derive(Debug)]
+pub struct Loaded {
+    config: Config,
+    model: HandArm,
+    core: FingerVllc,
+}
+
+impl Loaded {
+    /// Loads and checks the config and the robot of `cli` and builds the finger's law.
+    pub fn load(cli: &Cli) -> Result<Self, VllcError> {
+        Self::from_files(cli, || {
+            Ok(HandArm::load(&cli.robot_urdf, &cli.robot_tendons)?)
+        })
+    }
+
+    /// [`Loaded::load`] on `robot`, the description loaded from `cli`'s `--robot-urdf` and
+    /// `--robot-tendons`.
+    pub fn with_robot(cli: &Cli, robot: &HandArm) -> Result<Self, VllcError> {
+        Self::from_files(cli, || Ok(robot.clone()))
+    }
+
+    fn from_files(
+        cli: &Cli,
+        robot: impl FnOnce() -> Result<HandArm, VllcError>,
+    ) -> Result<Self, VllcError> {
+        let finger = cli.finger;
+        if finger >= 4 {
+            return Err(VllcError::Finger { finger });
+        }
+        let config = Config::load_or_default(cli.config.as_deref())?;
+        let model = robot()?;
+        let core = FingerVllc::from_model(&model, finger, &config)?;
+        Ok(Self {
+            config,
+            model,
+            core,
+        })
+    }
+}
+
+/// The VLLC of one finger on its ports: [`VllcNode::cycle`] is the function the runtime
+/// runs, in a process of its own ([`run`]) or beside the other nodes in one
+/// ([`sim_node`]).
+pub struct VllcNode<H: FingerHardware> {
+    finger: usize,
+    hw: Guarded<H>,
+    core: FingerVllc,
+    tendons: FingerTendons,
+    refs: Input<FingerJointVelRef>,
+    joint_pub: Publisher<FingerJointState>,
+    tendon_pub: Publisher<TendonState>,
+    last_t_ns: u64,
+    rate_hz: f64,
+}
+
+impl<H: FingerHardware> std::fmt::Debug for VllcNode<H> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VllcNode")
+            .field("finger", &self.finger)
+            .field("rate_hz", &self.rate_hz)
+            .field("last_t_ns", &self.last_t_ns)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<H: FingerHardware> VllcNode<H> {
+    /// Opens the backend (`open`, wrapped in [`guard`]) and the ports on `rt`, and enables
+    /// the actuators.
+    pub fn new<F>(cli: &Cli, loaded: Loaded, rt: &Runtime, open: F) -> Result<Self, VllcError>
+    where
+        F: FnOnce(&Runtime, usize, &SafetyConfig) -> Result<H, VllcError>,
+    {
+        let finger = cli.finger;
+        let Loaded {
+            config,
+            model,
+            core,
+        } = loaded;
+        let s = &config.safety;
+        let names = rt.names().clone();
+        let mut hw = guard(open(rt, finger, s)?, &model, finger, &config);
+        let ref_sub = rt.subscriber::<FingerJointVelRef>(
+            &names.finger_joint_vel_ref(finger),
+            InputKind::Peer,
+        )?;
+        let refs = Input::new(ref_sub, REF_INPUT, secs_to_ns(s.ref_max_age_s))
+            .with_startup_grace(secs_to_ns(s.startup_grace_s));
+        let joint_pub = rt.publisher::<FingerJointState>(&names.finger_joint_state(finger))?;
+        let tendon_pub = rt.publisher::<TendonState>(&names.finger_tendon_state(finger))?;
+        let rate_hz = cli.rt.rate_or(DEFAULT_RATE_HZ);
+        tracing::info!(
+            finger,
+            rate = rate_hz,
+            backend = hw.backend(),
+            config = ?cli.config,
+            "vllc-finger starting"
+        );
+        hw.enable(0)?;
+        Ok(Self {
+            finger,
+            hw,
+            core,
+            tendons: model.tendons[finger].clone(),
+            refs,
+            joint_pub,
+            tendon_pub,
+            last_t_ns: 0,
+            rate_hz,
+        })
+    }
+
+    /// The cycle rate, Hz (`--rate`, else [`DEFAULT_RATE_HZ`]).
+    pub fn rate_hz(&self) -> f64 {
+        self.rate_hz
+    }
+
+    /// One cycle: read the reference, run [`run_cycle`] (sensors, law, motor command),
+    /// publish the joint state and the tendon state, all stamped with the tick.
+    pub fn cycle(&mut self, tick: &Tick, health: &mut Health) -> Result<Flow, RuntimeError> {
+        let finger = self.finger;
+        self.last_t_ns = tick.t_ns;
+        let q_dot_ref = self.refs.read(tick, health)?.map(|r| r.q_dot_ref_vec());
+        let out = run_cycle(
+            &mut self.hw,
+            &mut self.core,
+            tick,
+            q_dot_ref.as_ref(),
+            health,
+        )
+        .map_err(|e| to_runtime(e, tick.k))?;
+        if let Some((q, q_dot)) = out.joints {
+            let mut s = FingerJointState::new(Header::default(), finger as u32, &q, &q_dot);
+            if let Some(law) = &out.law {
+                // (4.63): what the tensions put on the joints, for the fingertip force
+                s = s.with_tendon_torque(&self.tendons.joint_torque(&law.tension));
+            }
+            self.joint_pub.publish_at(tick, s)?;
+        }
+        if let Some(law) = out.law {
+            let s = TendonState {
+                finger: finger as u32,
+                pretension_active: u32::from(law.pretension_active),
+                elongation: law.elongation.into(),
+                tension: law.tension.into(),
+                ..Default::default()
+            };
+            self.tendon_pub.publish_at(tick, s)?;
+        }
+        Ok(Flow::Continue)
+    }
+
+    /// Powers the actuators off (at the last cycle's time).
+    pub fn close(&mut self) -> Result<(), VllcError> {
+        self.hw.disable(self.last_t_ns)
+    }
 }

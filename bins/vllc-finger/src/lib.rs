@@ -12,7 +12,9 @@
 //! - [`cycle`]: one cycle without processes, [`FingerVllc`] (law + modes: waiting, tracking,
 //!   SAFE hold) and [`run_cycle`] (hardware stack + law).
 //! - [`config`]: the `--config` TOML ([`Config`]).
-//! - [`app`]: the process ([`Cli`], [`run`]; [`run_with`] takes another backend).
+//! - [`app`]: the process ([`Cli`], [`run`]; [`run_with`] takes another backend) and the
+//!   finger's node on its ports ([`VllcNode`], whose cycle the process runs; [`sim_node`]
+//!   for a process that runs several nodes).
 //!
 //! A motor command is a duty: the motor voltage as a fraction of the supply voltage, in
 //! [-1, 1], scaling the HS-81MG torque-speed line `tau = tau_stall (u - alpha_dot / w0)`
@@ -27,7 +29,10 @@ pub mod hardware;
 pub mod joint_sensors;
 pub mod sim;
 
-pub use app::{Cli, DEFAULT_RATE_HZ, check, process_name, run, run_with};
+pub use app::{
+    Cli, DEFAULT_RATE_HZ, Loaded, VllcNode, check, process_name, run, run_with, sim_node,
+    sim_node_from,
+};
 pub use config::{
     Backend, Config, EstimatorConfig, HardwareConfig, JointSensors, SafetyConfig, default_gains,
 };

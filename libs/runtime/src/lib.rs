@@ -10,11 +10,14 @@
 //!   `system/estop`, publishes `status/<process>` at 10 Hz, and [`Process::run`]s a cycle
 //!   function `FnMut(&Tick, &mut Health) -> Result<Flow, RuntimeError>` under the executor
 //!   `--clock` selects: [`RealtimeExecutor`] (absolute CLOCK_MONOTONIC deadlines) or a
-//!   [`LockstepParticipant`]. plant-sim drives lockstep runs with a [`LockstepMaster`].
+//!   [`LockstepParticipant`]. plant-sim drives lockstep runs with a [`LockstepMaster`];
+//!   [`Fused`] runs the participants as nodes of the master's own process instead.
 //! - [`Runtime`]: the iceoryx2 node of the domain and the typed port factories:
 //!   [`Publisher`] (never blocks, stamps and numbers samples) and [`Subscriber`] (drains to
 //!   the newest usable sample; [`InputKind`] sets the lockstep pick rule: sensors at or
-//!   before t_k, peer controllers strictly before t_k).
+//!   before t_k, peer controllers strictly before t_k). A process that runs several nodes
+//!   on one runtime turns on [`Runtime::deliver_in_process`]: its samples go from node to
+//!   node without iceoryx2, which carries only what other processes subscribe to.
 //! - [`Tap`] ([`Runtime::tap`]): sees every sample of a topic in order (buffer [`TAP_BUFFER`]),
 //!   counting lost ones by sequence gaps: for the recorder, never for a control loop.
 //! - [`Input`]: a subscriber with a freshness bound, NaN/Inf check ([`Finite`]) and optional
@@ -35,6 +38,7 @@ mod clock;
 mod domain_lock;
 mod doorbell;
 mod error;
+pub mod fused;
 pub mod llc;
 mod lockstep;
 mod logging;
@@ -53,6 +57,7 @@ pub use clock::{
 };
 pub use domain_lock::{LAUNCHER_PID_ENV, LauncherLock, check_launcher};
 pub use error::RuntimeError;
+pub use fused::{ESTOP_SOURCE, Fused, NodeEnd, NodeFailure, NodeState};
 pub use lockstep::{LockstepMaster, LockstepParticipant};
 pub use logging::{QuietStderr, eprint_quiet, init_tracing, print_quiet};
 pub use node::{

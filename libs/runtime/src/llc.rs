@@ -435,13 +435,8 @@ where
     E: From<RuntimeError>,
 {
     crate::init_tracing(args.log_format)?;
-    let config = C::load(files.config.as_deref())?;
-    let core = setup(&config)?;
-    let rate = args.rate_or(default_rate_hz);
+    let (config, core, rate) = load_llc(args, files, default_rate_hz, setup)?;
     if args.check {
-        if args.clock == ClockMode::Lockstep {
-            args.period_ticks(rate)?;
-        }
         crate::eprint_quiet(format_args!("{name}: inputs valid\n"));
         return Ok(RunSummary {
             cycles: 0,
@@ -455,6 +450,74 @@ where
     let summary = process.run(rate, |tick, health| llc.cycle(tick, health))?;
     tracing::info!(process = name, cycles = summary.cycles, safe = ?summary.safe, "LLC stopped");
     Ok(summary)
+}
+
+/// An LLC as a node of a process that runs several ([`crate::fused`]): its process frame
+/// (`status/<name>`, `system/estop`) and its shell on the shared runtime, and its rate.
+pub struct LlcNode<T: LlcTask> {
+    /// The node's process frame on the shared runtime.
+    pub process: Process,
+    /// The ports and the law: [`LlcShell::cycle`] is what runs each period.
+    pub shell: LlcShell<T>,
+    /// The cycle rate, Hz (`--rate`, else the binary's default).
+    pub rate_hz: f64,
+}
+
+impl<T: LlcTask + Debug> Debug for LlcNode<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LlcNode")
+            .field("process", &self.process)
+            .field("shell", &self.shell)
+            .field("rate_hz", &self.rate_hz)
+            .finish()
+    }
+}
+
+/// What [`run_llc`] does up to joining the domain, then the node on `rt` instead of a
+/// process of its own: the same config, set-up and checks, the same shell.
+pub fn llc_node<C, T, E>(
+    name: &str,
+    args: &Args,
+    files: &LlcFiles,
+    default_rate_hz: f64,
+    rt: &Runtime,
+    stop: crate::StopFlag,
+    setup: impl FnOnce(&C) -> Result<T, E>,
+) -> Result<LlcNode<T>, E>
+where
+    C: LlcConfig,
+    T: LlcTask,
+    E: From<RuntimeError>,
+{
+    let (config, core, rate_hz) = load_llc(args, files, default_rate_hz, setup)?;
+    let process = Process::on_runtime(name, args, rt, stop)?;
+    let shell = LlcShell::new(process.runtime(), core, config.freshness())?;
+    Ok(LlcNode {
+        process,
+        shell,
+        rate_hz,
+    })
+}
+
+/// The config of `files` ([`LlcConfig::load`]), then `setup` on it, and the rate (which, in
+/// lockstep, must fit the tick rate).
+fn load_llc<C, T, E>(
+    args: &Args,
+    files: &LlcFiles,
+    default_rate_hz: f64,
+    setup: impl FnOnce(&C) -> Result<T, E>,
+) -> Result<(C, T, f64), E>
+where
+    C: LlcConfig,
+    E: From<RuntimeError>,
+{
+    let config = C::load(files.config.as_deref())?;
+    let core = setup(&config)?;
+    let rate = args.rate_or(default_rate_hz);
+    if args.clock == ClockMode::Lockstep {
+        args.period_ticks(rate)?;
+    }
+    Ok((config, core, rate))
 }
 
 #[cfg(test)]

@@ -16,7 +16,7 @@
 
 use crate::RuntimeError;
 use crate::domain_lock::DomainLock;
-use crate::ports::{InputKind, Publisher, Subscriber};
+use crate::ports::{InputKind, LocalTopic, Publisher, Subscriber};
 use crate::tap::{TAP_BUFFER, Tap};
 use handarm_msgs::{ServiceNames, Stamped};
 use iceoryx2::prelude::*;
@@ -93,6 +93,10 @@ struct Inner {
     cleanup: Cleanup,
     /// this process's share of the domain lock (taken before the node, left after it)
     lock: Option<DomainLock>,
+    /// in-process delivery on ([`Runtime::deliver_in_process`])
+    local: std::cell::Cell<bool>,
+    /// the in-process side of each service with a port here, by service name
+    topics: std::cell::RefCell<std::collections::HashMap<String, std::rc::Rc<dyn std::any::Any>>>,
 }
 
 impl Drop for Inner {
@@ -100,6 +104,8 @@ impl Drop for Inner {
     /// domain, it also removes the domain's persistent node counter segment (`*.global_mgmt`
     /// in `/dev/shm`) and the lock file, so that a finished run leaves no file at all.
     fn drop(&mut self) {
+        // the services of the in-process side go before the node
+        self.topics.get_mut().clear();
         // SAFETY: `node` is not used after this point.
         unsafe { std::mem::ManuallyDrop::drop(&mut self.node) };
         if let Some(lock) = self.lock.take() {
@@ -249,8 +255,52 @@ impl Runtime {
                 node: std::mem::ManuallyDrop::new(node),
                 cleanup,
                 lock: Some(lock),
+                local: std::cell::Cell::new(false),
+                topics: Default::default(),
             }),
         })
+    }
+
+    /// Turns on in-process delivery for the ports made from now on (on every clone of this
+    /// runtime): a process that runs several nodes on one runtime ([`crate::fused`]) hands
+    /// the samples of its own publishers straight to its own subscribers, and sends on
+    /// iceoryx2 only what another process subscribes to (see [`Publisher`] and
+    /// [`Subscriber`]: the samples and the pick rules are unchanged). Not for
+    /// `system/estop`, which other processes raise.
+    pub fn deliver_in_process(&self) {
+        self.inner.local.set(true);
+    }
+
+    /// Whether in-process delivery is on ([`Runtime::deliver_in_process`]).
+    pub fn delivers_in_process(&self) -> bool {
+        self.inner.local.get()
+    }
+
+    /// The in-process side of `service`, when in-process delivery is on and covers the
+    /// service; the service is opened the first time. `None` also for a payload type the
+    /// service was opened with here before under another type: iceoryx2 then refuses it.
+    fn local_topic<T>(
+        &self,
+        service: &str,
+    ) -> Result<Option<std::rc::Rc<LocalTopic<T>>>, RuntimeError>
+    where
+        T: Debug + ZeroCopySend + Stamped + Copy + 'static,
+    {
+        if !self.inner.local.get() || service == self.inner.names.system_estop() {
+            return Ok(None);
+        }
+        if let Some(any) = self.inner.topics.borrow().get(service) {
+            return Ok(std::rc::Rc::clone(any).downcast::<LocalTopic<T>>().ok());
+        }
+        let topic = std::rc::Rc::new(LocalTopic::new(
+            service.to_owned(),
+            self.service::<T>(service)?,
+        ));
+        self.inner
+            .topics
+            .borrow_mut()
+            .insert(service.to_owned(), topic.clone());
+        Ok(Some(topic))
     }
 
     /// The service names of this domain.
@@ -315,6 +365,9 @@ impl Runtime {
     where
         T: Debug + ZeroCopySend + Stamped + Copy + 'static,
     {
+        if let Some(topic) = self.local_topic::<T>(service)? {
+            return Ok(Publisher::on_topic(service.to_owned(), topic));
+        }
         let inner = self
             .service::<T>(service)?
             .publisher_builder()
@@ -334,6 +387,9 @@ impl Runtime {
     where
         T: Debug + ZeroCopySend + Stamped + Copy + 'static,
     {
+        if let Some(topic) = self.local_topic::<T>(service)? {
+            return Ok(Subscriber::on_topic(service.to_owned(), topic, kind));
+        }
         let inner = self
             .service::<T>(service)?
             .subscriber_builder()
@@ -349,6 +405,9 @@ impl Runtime {
     where
         T: Debug + ZeroCopySend + Stamped + Copy + 'static,
     {
+        if let Some(topic) = self.local_topic::<T>(service)? {
+            return Ok(Tap::on_topic(service.to_owned(), topic));
+        }
         let inner = self
             .service::<T>(service)?
             .subscriber_builder()

@@ -27,6 +27,17 @@ pub struct RunSummary {
     pub safe: Option<(SafeReason, u32)>,
 }
 
+/// How a process watches `system/estop`.
+enum EstopWatch {
+    /// through its own port
+    Port(Box<Subscriber<EStop>>),
+    /// through its own port, opened at the first check (a runtime with in-process delivery,
+    /// whose nodes an executor usually watches: [`Process::leave_estop_to_executor`])
+    Later,
+    /// the executor that drives its cycles checks it
+    Executor,
+}
+
 /// One handarm process: its [`Runtime`], stop flag, health, and the status/estop plumbing.
 ///
 /// ```no_run
@@ -54,7 +65,7 @@ pub struct Process {
     // Ports first: fields drop in order, and the runtime must go last (its drop checks
     // whether it was the domain's last node).
     status: Publisher<ProcessStatus>,
-    estop: Subscriber<EStop>,
+    estop: EstopWatch,
     estop_pub: Option<Publisher<EStop>>,
     rt: Runtime,
     args: Args,
@@ -63,6 +74,8 @@ pub struct Process {
     health: Health,
     last_status_ns: Option<u64>,
     state: ProcessState,
+    /// lockstep: acks each tick as it begins ([`Process::observe_lockstep`])
+    observer: bool,
 }
 
 impl std::fmt::Debug for Process {
@@ -82,9 +95,28 @@ impl Process {
         // must only set the flag, never end the process with half a node record on disk.
         let stop = StopFlag::from_signals()?;
         let rt = Runtime::new(&args.domain, name)?;
+        Self::on_runtime(name, args, &rt, stop)
+    }
+
+    /// One node `name` of a process that runs several ([`crate::fused`]): its
+    /// `status/<name>` and `system/estop` ports on the shared runtime `rt`, stopped by the
+    /// shared `stop` flag. Everything else is as [`Process::new`].
+    pub fn on_runtime(
+        name: &str,
+        args: &Args,
+        rt: &Runtime,
+        stop: StopFlag,
+    ) -> Result<Self, RuntimeError> {
+        let rt = rt.clone();
         let names = rt.names().clone();
         let status = rt.publisher::<ProcessStatus>(&names.status(name))?;
-        let estop = rt.subscriber::<EStop>(&names.system_estop(), InputKind::Sensor)?;
+        let estop = if rt.delivers_in_process() {
+            EstopWatch::Later
+        } else {
+            EstopWatch::Port(Box::new(
+                rt.subscriber::<EStop>(&names.system_estop(), InputKind::Sensor)?,
+            ))
+        };
         Ok(Self {
             rt,
             args: args.clone(),
@@ -96,12 +128,18 @@ impl Process {
             health: Health::new(),
             last_status_ns: None,
             state: ProcessState::Starting,
+            observer: false,
         })
     }
 
     /// The runtime: service names and port factories.
     pub fn runtime(&self) -> &Runtime {
         &self.rt
+    }
+
+    /// The process name (`status/<name>`).
+    pub fn name(&self) -> &str {
+        self.name.as_str()
     }
 
     /// The arguments the process was started with.
@@ -155,7 +193,7 @@ impl Process {
             });
             tracing::info!(?granted, "--rt applied");
         }
-        self.state = ProcessState::Running;
+        self.start();
         let summary = match self.args.clock {
             ClockMode::Realtime => {
                 let mut ex = RealtimeExecutor::new(rate_hz, STATS_WINDOW);
@@ -181,11 +219,13 @@ impl Process {
                 let result = (|| {
                     while let Some(clock) = part.next_tick(&stop)? {
                         let tick = part.tick_of(&clock);
-                        let started = crate::clock::monotonic_ns();
-                        let flow = self.cycle(&tick, &mut stats, tick.dt_ns, &mut f)?;
-                        stats.compute.record(crate::clock::monotonic_ns() - started);
-                        stats.cycles += 1;
-                        part.ack(&clock)?;
+                        if self.observer {
+                            part.ack(&clock)?;
+                        }
+                        let flow = self.lockstep_cycle(&tick, &mut stats, &mut f)?;
+                        if !self.observer {
+                            part.ack(&clock)?;
+                        }
                         if flow == Flow::Stop {
                             break;
                         }
@@ -207,6 +247,41 @@ impl Process {
                 }
             }
         };
+        self.finish(period_ns, summary)
+    }
+
+    /// Makes this process a lockstep observer: nothing its cycles publish is read by
+    /// another process's cycle (a recorder), so [`Process::run`] acks each tick as the tick
+    /// begins, before the cycle, and the master goes on while the cycle runs. The master
+    /// still waits for the ack of its next due tick, which comes only once this cycle is
+    /// done: a cycle never overlaps the next, and what an observer drains at a tick is at
+    /// most two of its periods of samples. No effect in real time.
+    pub fn observe_lockstep(&mut self) {
+        self.observer = true;
+    }
+
+    /// Leaves the `system/estop` check before each cycle to the executor that drives
+    /// [`Process::lockstep_cycle`] (an in-process executor checks it once per tick for all
+    /// its nodes and latches SAFE in each due node, [`Health::trip`], before its cycle);
+    /// the process's own `system/estop` port closes.
+    pub fn leave_estop_to_executor(&mut self) {
+        self.estop = EstopWatch::Executor;
+    }
+
+    /// Marks the process running (the state its status reports). [`Process::run`] calls
+    /// it; so does an executor that drives [`Process::lockstep_cycle`] itself.
+    pub fn start(&mut self) {
+        self.state = ProcessState::Running;
+    }
+
+    /// The end of a run: marks the process stopping and publishes its last status (stamped
+    /// just after the last one in lockstep, now in real time) with `summary`'s cycle count.
+    /// Returns `summary`.
+    pub fn finish(
+        &mut self,
+        period_ns: u64,
+        summary: RunSummary,
+    ) -> Result<RunSummary, RuntimeError> {
         self.state = ProcessState::Stopping;
         // Stamp in the run's time base: just after the last status (lockstep) or now.
         let now = match self.args.clock {
@@ -217,6 +292,45 @@ impl Process {
         Ok(summary)
     }
 
+    /// One lockstep cycle at `tick` (its `dt_ns` the process's period): `system/estop`
+    /// checked, `f` run, status published when due, the compute time and the cycle counted
+    /// in `stats`. What a lockstep participant runs when its tick is due, whether the tick
+    /// came from the doorbell board ([`Process::run`]) or from an in-process executor
+    /// ([`crate::fused`]).
+    pub fn lockstep_cycle<F>(
+        &mut self,
+        tick: &Tick,
+        stats: &mut CycleStats,
+        f: &mut F,
+    ) -> Result<Flow, RuntimeError>
+    where
+        F: FnMut(&Tick, &mut Health) -> Result<Flow, RuntimeError> + ?Sized,
+    {
+        self.lockstep_cycle_from(crate::clock::monotonic_ns(), tick, stats, f)
+            .map(|(flow, _)| flow)
+    }
+
+    /// [`Process::lockstep_cycle`] begun at `started_ns` (CLOCK_MONOTONIC, read by the
+    /// caller, e.g. where the previous node's cycle ended); returns the flow and when the
+    /// cycle ended, so that an executor running several nodes reads the clock once between
+    /// two of them.
+    pub fn lockstep_cycle_from<F>(
+        &mut self,
+        started_ns: u64,
+        tick: &Tick,
+        stats: &mut CycleStats,
+        f: &mut F,
+    ) -> Result<(Flow, u64), RuntimeError>
+    where
+        F: FnMut(&Tick, &mut Health) -> Result<Flow, RuntimeError> + ?Sized,
+    {
+        let flow = self.cycle(tick, stats, tick.dt_ns, f)?;
+        let ended = crate::clock::monotonic_ns();
+        stats.compute.record(ended.saturating_sub(started_ns));
+        stats.cycles += 1;
+        Ok((flow, ended))
+    }
+
     fn cycle<F>(
         &mut self,
         tick: &Tick,
@@ -225,14 +339,28 @@ impl Process {
         f: &mut F,
     ) -> Result<Flow, RuntimeError>
     where
-        F: FnMut(&Tick, &mut Health) -> Result<Flow, RuntimeError>,
+        F: FnMut(&Tick, &mut Health) -> Result<Flow, RuntimeError> + ?Sized,
     {
-        if self.estop.latest()?.is_some() {
+        self.check_estop()?;
+        let flow = f(tick, &mut self.health)?;
+        self.report(tick, stats, period_ns)?;
+        Ok(flow)
+    }
+
+    /// Latches SAFE if a `system/estop` sample has arrived (unless an executor watches it).
+    fn check_estop(&mut self) -> Result<(), RuntimeError> {
+        if matches!(self.estop, EstopWatch::Later) {
+            let service = self.rt.names().system_estop();
+            self.estop = EstopWatch::Port(Box::new(
+                self.rt.subscriber::<EStop>(&service, InputKind::Sensor)?,
+            ));
+        }
+        if let EstopWatch::Port(estop) = &mut self.estop
+            && estop.latest()?.is_some()
+        {
             self.health.trip(SafeReason::Estop, NO_INPUT);
         }
-        let flow = f(tick, &mut self.health)?;
-        self.supervise(tick, stats, period_ns)?;
-        Ok(flow)
+        Ok(())
     }
 
     /// Publishes `status/<process>` if 100 ms of the run's clock passed since the last one
@@ -248,9 +376,17 @@ impl Process {
         if self.state == ProcessState::Starting {
             self.state = ProcessState::Running;
         }
-        if self.estop.latest()?.is_some() {
-            self.health.trip(SafeReason::Estop, NO_INPUT);
-        }
+        self.check_estop()?;
+        self.report(tick, stats, period_ns)
+    }
+
+    /// Publishes the status if it is due (a cycle's end; the estop was checked before it).
+    fn report(
+        &mut self,
+        tick: &Tick,
+        stats: &mut CycleStats,
+        period_ns: u64,
+    ) -> Result<(), RuntimeError> {
         let due = self
             .last_status_ns
             .is_none_or(|last| tick.t_ns >= last + STATUS_PERIOD_NS);

@@ -11,20 +11,21 @@
 
 use crate::RuntimeError;
 use crate::node::Ipc;
+use crate::ports::{LocalTopic, Origin as From, Source};
 use handarm_msgs::Stamped;
-use iceoryx2::identifiers::UniquePublisherId;
 use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
+use std::rc::Rc;
 
-/// Buffer of a tap, samples. A recorder draining at 50 Hz (every 20 lockstep ticks) sees up
-/// to 21 samples of a 1 kHz topic per drain; 64 leaves room for a late real-time drain. It
-/// is also every service's `subscriber_max_buffer_size`.
+/// Buffer of a tap, samples. A recorder draining at 50 Hz (every 20 lockstep ticks, acking
+/// each tick as it begins) sees up to 41 samples of a 1 kHz topic per drain; 64 leaves room
+/// for a late real-time drain. It is also every service's `subscriber_max_buffer_size`.
 pub const TAP_BUFFER: usize = 64;
 
 /// Per-publisher sequence bookkeeping.
 #[derive(Debug, Clone, Copy)]
 struct Origin {
-    id: UniquePublisherId,
+    id: From,
     /// the sequence number expected next
     next_seq: u64,
 }
@@ -32,7 +33,7 @@ struct Origin {
 /// A subscriber that sees every sample (see the module docs).
 pub struct Tap<T: Debug + ZeroCopySend + 'static> {
     service: String,
-    inner: iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>,
+    source: Source<T>,
     origins: Vec<Origin>,
     received: u64,
     lost: u64,
@@ -48,14 +49,30 @@ impl<T: Debug + ZeroCopySend + 'static> Debug for Tap<T> {
     }
 }
 
+impl<T: Debug + ZeroCopySend + 'static> Drop for Tap<T> {
+    fn drop(&mut self) {
+        self.source.leave();
+    }
+}
+
 impl<T: Debug + ZeroCopySend + Stamped + Copy + 'static> Tap<T> {
     pub(crate) fn new(
         service: String,
         inner: iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>,
     ) -> Self {
+        Self::with_source(service, Source::iceoryx(inner))
+    }
+
+    /// A tap with in-process delivery on `topic` (a queue of [`TAP_BUFFER`] samples; see
+    /// [`crate::Runtime::deliver_in_process`]).
+    pub(crate) fn on_topic(service: String, topic: Rc<LocalTopic<T>>) -> Self {
+        Self::with_source(service, Source::on_topic(topic, TAP_BUFFER))
+    }
+
+    fn with_source(service: String, source: Source<T>) -> Self {
         Self {
             service,
-            inner,
+            source,
             // a handful of publishers per topic at most; grown once, not per cycle
             origins: Vec::with_capacity(4),
             received: 0,
@@ -67,15 +84,7 @@ impl<T: Debug + ZeroCopySend + Stamped + Copy + 'static> Tap<T> {
     /// number of samples taken.
     pub fn drain(&mut self, mut f: impl FnMut(&T)) -> Result<usize, RuntimeError> {
         let mut n = 0;
-        loop {
-            let sample = self
-                .inner
-                .receive()
-                .map_err(|e| RuntimeError::io(&self.service, "receive", e))?;
-            let Some(sample) = sample else { break };
-            let origin = sample.header().publisher_id();
-            let v = *sample.payload();
-            drop(sample);
+        while let Some((v, origin)) = self.source.next(&self.service, TAP_BUFFER)? {
             self.count(origin, v.header().seq);
             self.received += 1;
             n += 1;
@@ -84,7 +93,7 @@ impl<T: Debug + ZeroCopySend + Stamped + Copy + 'static> Tap<T> {
         Ok(n)
     }
 
-    fn count(&mut self, id: UniquePublisherId, seq: u64) {
+    fn count(&mut self, id: From, seq: u64) {
         match self.origins.iter_mut().find(|o| o.id == id) {
             Some(o) => {
                 self.lost += seq.saturating_sub(o.next_seq);

@@ -19,6 +19,8 @@ use crate::rules::parse_expect;
 struct RawSweep {
     launch: PathBuf,
     #[serde(default)]
+    clock: Option<String>,
+    #[serde(default)]
     expect: Option<toml::Value>,
     #[serde(default)]
     set: toml::Table,
@@ -183,11 +185,50 @@ pub struct Matrix {
     pub rules: Vec<Rule>,
 }
 
+/// How a sweep's runs execute: the base launch file's processes, in simulated time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RunClock {
+    /// every node in one process (`clock = "fused"`, the default): the results of the
+    /// 11-process lockstep, byte for byte, at the compute's speed
+    #[default]
+    Fused,
+    /// one process per node (`clock = "lockstep"`)
+    Lockstep,
+    /// as the base launch file says
+    Launch,
+}
+
+impl RunClock {
+    /// Every mode, as the sweep file and `--clock` write it.
+    pub const NAMES: [&'static str; 3] = ["fused", "lockstep", "launch"];
+
+    /// The mode called `name`.
+    pub fn from_name(name: &str) -> Option<RunClock> {
+        match name {
+            "fused" => Some(RunClock::Fused),
+            "lockstep" => Some(RunClock::Lockstep),
+            "launch" => Some(RunClock::Launch),
+            _ => None,
+        }
+    }
+
+    /// The launch file's `[run] clock` the runs get (`None`: the base file's).
+    pub fn launch_clock(self) -> Option<&'static str> {
+        match self {
+            RunClock::Fused => Some("fused"),
+            RunClock::Lockstep => Some("lockstep"),
+            RunClock::Launch => None,
+        }
+    }
+}
+
 /// A checked sweep file.
 #[derive(Debug, Clone)]
 pub struct Sweep {
     /// the sweep file
     pub path: PathBuf,
+    /// how the runs execute (`clock`, or `handarm-sweep --clock`)
+    pub clock: RunClock,
     /// its file stem
     pub stem: String,
     /// the base launch file (relative paths resolved against the sweep file's folder)
@@ -253,6 +294,18 @@ impl Sweep {
             ));
         }
         let launch = dir.join(&raw.launch);
+        let clock = match &raw.clock {
+            None => RunClock::default(),
+            Some(c) => RunClock::from_name(c).ok_or_else(|| {
+                invalid(
+                    path,
+                    "clock",
+                    format!("{c:?}"),
+                    "\"fused\" (every node in one process, the default), \"lockstep\" (one \
+                     process per node) or \"launch\" (as the base launch file says)",
+                )
+            })?,
+        };
         let stem = path
             .file_stem()
             .map_or_else(|| "sweep".to_owned(), |s| s.to_string_lossy().into_owned());
@@ -378,6 +431,7 @@ impl Sweep {
         }
         Ok(Sweep {
             path: path.to_owned(),
+            clock,
             stem,
             launch,
             doc,

@@ -8,7 +8,7 @@ use std::sync::atomic::AtomicBool;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use crate::classify::{Outcome, Verdict, classify};
-use crate::config::Sweep;
+use crate::config::{RunClock, Sweep};
 use crate::expand::{RunPlan, expand};
 use crate::outputs::{RunRecord, SweepInfo};
 use crate::prepare::Base;
@@ -130,7 +130,10 @@ pub fn lib_main(cli: Cli) -> Result<u8, SweepError> {
         signal_hook::flag::register(sig, stop.clone())
             .map_err(SweepError::io("installing the SIGINT/SIGTERM handler"))?;
     }
-    let sweep = Sweep::load(&cli.sweep_file)?;
+    let mut sweep = Sweep::load(&cli.sweep_file)?;
+    if let Some(c) = cli.clock.as_deref().and_then(RunClock::from_name) {
+        sweep.clock = c;
+    }
     let jobs = match cli.jobs {
         Some(0) => {
             return Err(SweepError::Cli {
@@ -205,13 +208,18 @@ pub fn lib_main(cli: Cli) -> Result<u8, SweepError> {
     }
     let parallel = jobs.min(plans.len()).max(1);
     say(format_args!(
-        "{} runs in {} matri{}, {parallel} at once, into {}",
+        "{} runs in {} matri{}, {parallel} at once, {}, into {}",
         plans.len(),
         sweep.matrices.len(),
         if sweep.matrices.len() == 1 {
             "x"
         } else {
             "ces"
+        },
+        match sweep.clock {
+            RunClock::Fused => "each in one process (fused)",
+            RunClock::Lockstep => "one process per node (lockstep)",
+            RunClock::Launch => "as the launch file says",
         },
         out_dir.display()
     ));

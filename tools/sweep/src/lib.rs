@@ -114,6 +114,8 @@ use std::path::PathBuf;
 
 use clap::Parser;
 
+use config::RunClock;
+
 pub use driver::lib_main;
 pub use error::SweepError;
 
@@ -134,6 +136,7 @@ pub mod exit {
 const AFTER_HELP: &str = "\
 Sweep file (TOML, paths relative to it):
   launch = \"../launch/sim-lockstep.toml\"     base launch file
+  clock = \"fused\"                           fused (default: every node in one process), lockstep, launch
   expect = \"ok_or_refused\"                   default expectation (optional)
   set = { \"scene.sim.seed\" = 5 }             written in every run (optional)
   [[matrix]]  name, set, expect, [[matrix.axis]], [[matrix.expect]]
@@ -177,4 +180,9 @@ pub struct Cli {
     /// prepare every run's folder and list the runs; start none
     #[arg(long)]
     pub dry_run: bool,
+    /// how the runs execute, over the sweep file's `clock`: fused (every node in one
+    /// process, the default), lockstep (one process per node), launch (as the base launch
+    /// file says)
+    #[arg(long, value_name = "MODE", value_parser = clap::builder::PossibleValuesParser::new(RunClock::NAMES))]
+    pub clock: Option<String>,
 }

@@ -18,6 +18,8 @@ pub struct Base {
     /// the launch file
     pub launch_path: PathBuf,
     launch: toml::Table,
+    /// the `[run] clock` every run's launch file gets (`None`: the base file's)
+    clock: Option<&'static str>,
     /// `[run.files]`, absolute
     pub files: BTreeMap<String, PathBuf>,
     docs: BTreeMap<String, toml::Table>,
@@ -61,6 +63,16 @@ impl Base {
             .get("run")
             .and_then(|r| r.as_table())
             .ok_or_else(|| bad("has no [run] table".into()))?;
+        if let Some(clock) = sweep.clock.launch_clock() {
+            let base_clock = run.get("clock").and_then(|c| c.as_str()).unwrap_or("");
+            if !matches!(base_clock, "lockstep" | "fused") {
+                return Err(bad(format!(
+                    "run.clock = {base_clock:?}: the sweep runs it with clock {clock:?}, which \
+                     needs a simulated-time launch file (clock \"lockstep\" or \"fused\"); \
+                     give the sweep clock = \"launch\" to run it as it is"
+                )));
+            }
+        }
         let dir = path.parent().unwrap_or(Path::new("."));
         let mut files = BTreeMap::new();
         if let Some(f) = run.get("files") {
@@ -84,6 +96,7 @@ impl Base {
         Ok(Base {
             launch_path: path,
             launch,
+            clock: sweep.clock.launch_clock(),
             files,
             docs: BTreeMap::new(),
         })
@@ -201,6 +214,9 @@ impl Base {
         let mut launch = self.launch.clone();
         if let Some(toml::Value::Table(run)) = launch.get_mut("run") {
             run.insert("files".into(), toml::Value::Table(files));
+            if let Some(clock) = self.clock {
+                run.insert("clock".into(), toml::Value::String(clock.into()));
+            }
         }
         let p = dir.join("launch.toml");
         write_toml(&p, &launch)?;

@@ -31,7 +31,8 @@
 //! Modules, one concern each: `cli` (the command line and the checked set-up), `watchdog`
 //! (the command watchdog), `summary` (the run's extremes and `plant-sim.json`), `connected`
 //! (the plant on its topics: one tick's publish, read, advance), `lockstep` and `realtime`
-//! (the two run loops).
+//! (the two run loops; [`run_fused`] is the lockstep loop with the other nodes in the same
+//! process).
 //!
 //! [`Plant`]: crate::Plant
 //! [`PlantInputs::open`]: crate::PlantInputs::open
@@ -45,10 +46,11 @@ mod summary;
 mod verdict;
 mod watchdog;
 
-use handarm_runtime::{ClockMode, Process};
+use handarm_runtime::{ClockMode, Fused, Process};
 
 pub use cli::{COMMAND_MAX_AGE_NS, Cli, POWER_ON_TIMEOUT_NS, Setup};
 pub use connected::ConnectedPlant;
+pub use lockstep::FAILURE_GRACE_NS;
 pub use realtime::MAX_CATCHUP_TICKS;
 pub use summary::{PoseJson, RunExtremes, RunSummary, SUMMARY_FILE, support_target, write_summary};
 pub use verdict::{
@@ -70,6 +72,11 @@ pub enum EndReason {
     Duration,
     /// Every lockstep participant said bye.
     ParticipantsLeft,
+    /// One-process mode: `task/state` reported the task over.
+    TaskOver,
+    /// One-process mode: a node failed (see [`Fused::failures`]) and the others had their
+    /// grace to latch SAFE.
+    NodeFailed,
     /// `--check`: the inputs were loaded and validated, nothing was run.
     Checked,
 }
@@ -90,9 +97,44 @@ pub fn run(cli: &Cli) -> Result<EndReason, PlantError> {
     handarm_runtime::init_tracing(cli.rt.log_format)?;
     let mut p = Process::new(PROCESS_NAME, &cli.rt)?;
     let mut world = ConnectedPlant::new(&setup, p.runtime())?;
+    drive(cli, &setup, &mut p, &mut world, None)
+}
+
+/// The plant as the clock master of a process that runs every node of a lockstep run
+/// ([`Fused`], the one-process mode): what [`run`] does, on the process frame `p` (from
+/// [`Process::on_runtime`]) and the world `world` (its ports on `p`'s runtime), with the
+/// nodes of `fused` run in each tick where a lockstep master waits for the acks. The run
+/// ends with the task ([`EndReason::TaskOver`]), after a node's failure
+/// ([`EndReason::NodeFailed`]), on a signal or at `--duration`; `plant-sim.json` is written
+/// as by [`run`].
+pub fn run_fused(
+    cli: &Cli,
+    setup: &Setup,
+    p: &mut Process,
+    world: &mut ConnectedPlant,
+    fused: &mut Fused<'_>,
+) -> Result<EndReason, PlantError> {
+    if cli.rt.clock != ClockMode::Lockstep {
+        return Err(PlantError::Argument {
+            flag: "--clock",
+            value: "realtime".into(),
+            reason: "the one-process mode runs in simulated time only (--clock lockstep)",
+        });
+    }
+    drive(cli, setup, p, world, Some(fused))
+}
+
+/// The run loop of the clock mode, then the watchdog counts and the summary.
+fn drive(
+    cli: &Cli,
+    setup: &Setup,
+    p: &mut Process,
+    world: &mut ConnectedPlant,
+    fused: Option<&mut Fused<'_>>,
+) -> Result<EndReason, PlantError> {
     let end = match cli.rt.clock {
-        ClockMode::Lockstep => lockstep::run(cli, &setup, &mut p, &mut world)?,
-        ClockMode::Realtime => realtime::run(&setup, &mut p, &mut world)?,
+        ClockMode::Lockstep => lockstep::run(cli, setup, p, world, fused)?,
+        ClockMode::Realtime => realtime::run(setup, p, world)?,
     };
     for w in world.watches() {
         if w.bad_ticks() > 0 {

@@ -251,3 +251,58 @@ fn a_case_that_unsets_a_key_leaves_it_out_of_the_copy() {
         "{msg}"
     );
 }
+
+/// The `[run] clock` of run 1's launch file for a sweep file starting with `head`.
+fn run_clock(tag: &str, head: &str) -> Result<String, String> {
+    let d = fixture(tag);
+    let s = parse(&d, "s.toml", &format!("{HEAD}{head}{MU_MASS}")).map_err(|e| e.to_string())?;
+    let runs = expand(&s);
+    let mut base = Base::load(&s).map_err(|e| e.to_string())?;
+    let e = base.edit(&s, &runs[0]).unwrap();
+    let launch = base.write(&e, &d.join("out/run1")).unwrap();
+    let l: toml::Table = toml::from_str(&std::fs::read_to_string(&launch).unwrap()).unwrap();
+    Ok(l["run"]["clock"].as_str().unwrap().to_owned())
+}
+
+#[test]
+fn runs_execute_in_one_process_unless_the_sweep_says_otherwise() {
+    // the fixture's base launch file is a lockstep one
+    assert_eq!(run_clock("clock-default", "").unwrap(), "fused");
+    assert_eq!(
+        run_clock("clock-lockstep", "clock = \"lockstep\"\n").unwrap(),
+        "lockstep"
+    );
+    assert_eq!(
+        run_clock("clock-launch", "clock = \"launch\"\n").unwrap(),
+        "lockstep"
+    );
+    let e = run_clock("clock-bad", "clock = \"fast\"\n").unwrap_err();
+    assert!(
+        e.contains("clock") && e.contains("\"fast\"") && e.contains("\"fused\""),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_real_time_base_is_refused_in_one_process_mode_and_run_as_it_is_when_asked() {
+    let d = fixture("clock-realtime");
+    let base = std::fs::read_to_string(d.join("launch/base.toml")).unwrap();
+    std::fs::write(
+        d.join("launch/base.toml"),
+        base.replacen("clock = \"lockstep\"", "clock = \"realtime\"", 1),
+    )
+    .unwrap();
+    let s = parse(&d, "s.toml", &format!("{HEAD}{MU_MASS}")).unwrap();
+    let msg = Base::load(&s).unwrap_err().to_string();
+    assert!(
+        msg.contains("run.clock = \"realtime\"") && msg.contains("clock = \"launch\""),
+        "{msg}"
+    );
+    let s = parse(
+        &d,
+        "s.toml",
+        &format!("{HEAD}clock = \"launch\"\n{MU_MASS}"),
+    )
+    .unwrap();
+    assert!(Base::load(&s).is_ok());
+}
