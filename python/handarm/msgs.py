@@ -700,7 +700,7 @@ class TaskState(ctypes.Structure):
 
 
 class ObjectGoal(ctypes.Structure):
-    """`task/object_goal`, from a user (a script, an operator's tool): during a `manipulate` phase, move the grasped object to `pose` instead of the phase's own target. mlc-master checks it (finite, a unit quaternion, within the phase's reach of the object, the arm reaches the path there and the rest of the task from there, the hand holds the object there) and answers on `task/state` (`goal_request_id`, `goal_status`, `goal_refusal`). Each new `request_id` is one request; a sample repeating the last one is ignored."""
+    """`task/object_goal`, from a user (a script, an operator's tool): during a `manipulate` phase, move the grasped object to `pose` instead of the phase's own target. mlc-master checks it (finite, a unit quaternion, the move from the object's reference and the goal within the bounds a task file's manipulate phase is held to, the arm reaches the path there and the rest of the task from there, the hand holds the object there) and answers on `task/state` (`goal_request_id`, `goal_status`, `goal_refusal`). Each new `request_id` is one request; a sample repeating the last one is ignored."""
 
     _fields_ = [
         ("header", Header),
