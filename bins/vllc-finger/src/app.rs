@@ -274,7 +274,7 @@ where
 /// ([`handarm_runtime::fused`]): the config and the robot of `cli` loaded and checked as
 /// [`run`] does, its ports on `rt`. Only the simulated backend runs this way (a servo bus
 /// runs in real time only). The caller runs [`VllcNode::cycle`] under its
-/// [`Process`](handarm_runtime::Process) and calls [`VllcNode::close`] at the end.
+/// [`Process`] and calls [`VllcNode::close`] at the end.
 pub fn sim_node(cli: &Cli, rt: &Runtime) -> Result<VllcNode<SimFinger>, VllcError> {
     sim_node_from(cli, Loaded::load(cli)?, rt)
 }
