@@ -89,7 +89,7 @@ fn node_modules() -> PathBuf {
 /// Node and npm: when the machine has none, installed from the distribution's packages
 /// (Debian `nodejs` and `npm`, with `apt-get` as root), so a fresh machine with only the
 /// Rust toolchain runs the check too.
-fn ensure_node() {
+pub(crate) fn ensure_node() {
     let has = |cmd: &str| {
         Command::new(cmd)
             .arg("--version")

@@ -3,6 +3,7 @@
 //! of the workspace is compiled). A new test file goes here as a module.
 
 mod bad_input;
+mod browser;
 mod faults;
 mod foxglove;
 mod fused;
