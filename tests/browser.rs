@@ -24,7 +24,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 use handarm_msgs::catalog::MsgType;
-use handarm_system_tests::{Scratch, bin_dir, root};
+use handarm_system_tests::{Scratch, apt_get_install, bin_dir, root};
 use serde_json::Value;
 
 const LAUNCH: &str = "tests/live/short-realtime.toml";
@@ -104,7 +104,7 @@ fn node_modules() -> (PathBuf, BTreeMap<String, String>) {
 }
 
 /// Chromium's executable: `chromium` on PATH, or else the Debian package `chromium`
-/// installed with apt-get (as root), so a fresh machine runs the test too.
+/// installed with apt-get ([`apt_get_install`]), so a fresh machine runs the test too.
 fn chromium() -> PathBuf {
     let find = || {
         std::env::var_os("PATH").and_then(|p| {
@@ -116,16 +116,10 @@ fn chromium() -> PathBuf {
     if let Some(c) = find() {
         return c;
     }
-    let st = Command::new("sh")
-        .args([
-            "-c",
-            "apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium",
-        ])
-        .status()
-        .expect("run apt-get");
+    let installed = apt_get_install(&["chromium"]);
     let c = find();
     assert!(
-        st.success() && c.is_some(),
+        installed && c.is_some(),
         "chromium is missing and apt-get could not install the Debian package chromium (the \
          browser test runs its page in headless Chromium)"
     );

@@ -87,7 +87,7 @@ fn node_modules() -> PathBuf {
 }
 
 /// Node and npm: when the machine has none, installed from the distribution's packages
-/// (Debian `nodejs` and `npm`, with `apt-get` as root), so a fresh machine with only the
+/// (Debian `nodejs` and `npm`, [`handarm_system_tests::apt_get_install`]), so a fresh machine with only the
 /// Rust toolchain runs the check too.
 pub(crate) fn ensure_node() {
     let has = |cmd: &str| {
@@ -99,15 +99,9 @@ pub(crate) fn ensure_node() {
     if has("node") && has("npm") {
         return;
     }
-    let st = Command::new("sh")
-        .args([
-            "-c",
-            "apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq nodejs npm",
-        ])
-        .status()
-        .expect("run apt-get");
+    let installed = handarm_system_tests::apt_get_install(&["nodejs", "npm"]);
     assert!(
-        st.success() && has("node") && has("npm"),
+        installed && has("node") && has("npm"),
         "node and npm are missing and apt-get could not install them (the check needs them \
          to run Foxglove's published schemas through ajv)"
     );

@@ -292,17 +292,32 @@ pub fn make_venv(venv: &Path) {
         return;
     }
     let _ = std::fs::remove_dir_all(venv);
-    let st = Command::new("sh")
-        .args([
-            "-c",
-            "apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
-             python3 python3-venv python3-pip",
-        ])
-        .status()
-        .expect("run apt-get");
+    let installed = apt_get_install(&["python3", "python3-venv", "python3-pip"]);
     assert!(
-        st.success() && make(),
+        installed && make(),
         "python3 -m venv {} failed, and apt-get could not install python3-venv",
         venv.display()
     );
+}
+
+/// Installs Debian packages (`apt-get update`, then `apt-get install -y`, as root) for a
+/// test that needs a tool the machine lacks; returns whether apt-get succeeded. Tests run
+/// in parallel processes, and on a fresh machine several install at once: one apt-get at a
+/// time (an exclusive `flock` on `<tmp>/handarm-apt.lock`, util-linux), and dpkg's own lock
+/// waited for (`DPkg::Lock::Timeout`) should anything else hold it.
+pub fn apt_get_install(packages: &[&str]) -> bool {
+    let lock = std::env::temp_dir().join("handarm-apt.lock");
+    Command::new("flock")
+        .arg(&lock)
+        .args([
+            "sh",
+            "-c",
+            "apt-get -qq -o DPkg::Lock::Timeout=600 update && DEBIAN_FRONTEND=noninteractive \
+             apt-get -qq -o DPkg::Lock::Timeout=600 install -y \"$@\"",
+            "apt-get-install",
+        ])
+        .args(packages)
+        .status()
+        .unwrap_or_else(|e| panic!("run flock and apt-get to install {packages:?}: {e}"))
+        .success()
 }
