@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 /// The binaries the shipped launch files start.
-pub const BINARIES: [&str; 10] = [
+pub const BINARIES: [&str; 11] = [
     "handarm-launch",
     "sim-fused",
     "plant-sim",
@@ -23,6 +23,7 @@ pub const BINARIES: [&str; 10] = [
     "recorder",
     "handarm-report",
     "dxl-emu",
+    "handarm-replay",
 ];
 
 /// The workspace root (shipped launch, robot, scene and task files live under it).

@@ -14,6 +14,7 @@ mod live;
 mod object_goal;
 mod python;
 mod recording;
+mod replay;
 mod robustness;
 mod thesis_task;
 mod truth;

@@ -134,6 +134,8 @@ pub trait Payload:
 {
     /// Its catalog value.
     const TYPE: MsgType;
+    /// The payload `m` holds, if it is of this type (a replayed sample, see `handarm-replay`).
+    fn from_any(m: &AnyMsg) -> Option<Self>;
 }
 
 /// Code generic over the payload type, run for the type a [`MsgType`] names
@@ -180,6 +182,15 @@ macro_rules! catalog_types {
                     $(MsgType::$t => AnyMsg::$t($t::default()),)*
                 }
             }
+
+            /// Decodes the CDR bytes of one sample of this type (as
+            /// [`ros2::encode`](crate::ros2::encode) writes them: a recording's message).
+            #[cfg(feature = "serde")]
+            pub fn decode_cdr(self, bytes: &[u8]) -> Result<AnyMsg, crate::ros2::EncodingError> {
+                match self {
+                    $(MsgType::$t => crate::ros2::decode::<$t>(bytes, self).map(AnyMsg::$t),)*
+                }
+            }
         }
 
         /// One sample of any payload type.
@@ -217,6 +228,13 @@ macro_rules! catalog_types {
 
             impl Payload for $t {
                 const TYPE: MsgType = MsgType::$t;
+                fn from_any(m: &AnyMsg) -> Option<Self> {
+                    match m {
+                        AnyMsg::$t(v) => Some(*v),
+                        #[allow(unreachable_patterns)]
+                        _ => None,
+                    }
+                }
             }
         )*
     };
@@ -247,6 +265,36 @@ catalog_types!(
 mod tests {
     use super::*;
     use crate::ServiceNames;
+
+    #[cfg(feature = "serde")]
+    #[test]
+    fn every_type_decodes_from_its_cdr_and_only_its_own_type_takes_it_out_of_any_msg() {
+        struct Back(AnyMsg);
+        impl MsgVisitor for Back {
+            type Output = Option<AnyMsg>;
+            fn visit<T: Payload>(self) -> Option<AnyMsg> {
+                T::from_any(&self.0).map(Into::into)
+            }
+        }
+        for &t in MsgType::ALL {
+            let mut m = t.default_sample();
+            if let AnyMsg::SimClock(c) = &mut m {
+                c.tick = 7;
+            }
+            let mut bytes = Vec::new();
+            crate::ros2::encode(&m, &mut bytes).unwrap();
+            let back = t.decode_cdr(&bytes).unwrap();
+            assert_eq!(back, m, "{t:?}");
+            assert_eq!(t.visit(Back(back)), Some(m), "{t:?}");
+            let other = if t == MsgType::SimClock {
+                MsgType::SimTruth
+            } else {
+                MsgType::SimClock
+            };
+            assert_eq!(other.visit(Back(back)), None, "{t:?} taken as {other:?}");
+            assert!(t.decode_cdr(&bytes[..bytes.len() - 1]).is_err(), "{t:?} cut short");
+        }
+    }
 
     #[test]
     fn every_topic_path_is_a_service_name_of_the_table() {

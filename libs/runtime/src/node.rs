@@ -417,6 +417,20 @@ impl Runtime {
         Ok(Tap::new(service.to_owned(), inner))
     }
 
+    /// How many publishers the full service name `service` has now, in every process of the
+    /// domain (this one's included): a replay refuses to publish a topic someone else
+    /// already does. In-process publishers of a runtime that delivers in process count only
+    /// once their iceoryx2 port is open.
+    pub fn publisher_count<T>(&self, service: &str) -> Result<usize, RuntimeError>
+    where
+        T: Debug + ZeroCopySend + 'static,
+    {
+        Ok(self
+            .service::<T>(service)?
+            .dynamic_config()
+            .number_of_publishers())
+    }
+
     /// A plain iceoryx2 subscriber that sees every sample (the lockstep master's acks).
     pub(crate) fn raw_subscriber<T>(
         &self,
