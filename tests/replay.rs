@@ -44,7 +44,11 @@ impl Kid {
                 self.0 = None;
                 return st;
             }
-            assert!(t0.elapsed() < TIMEOUT, "{} did not exit in {TIMEOUT:?}", self.1);
+            assert!(
+                t0.elapsed() < TIMEOUT,
+                "{} did not exit in {TIMEOUT:?}",
+                self.1
+            );
             std::thread::sleep(Duration::from_millis(5));
         }
     }
@@ -88,7 +92,10 @@ fn a_fresh_llc_arm_under_a_lockstep_replay_of_its_recorded_inputs_publishes_its_
     // what the launcher adds to every process of a lockstep launch file
     let rate = spec.rate_hz.to_string();
     args.extend(
-        ["--domain", &s.domain, "--clock", "lockstep", "--rate", &rate].map(str::to_owned),
+        [
+            "--domain", &s.domain, "--clock", "lockstep", "--rate", &rate,
+        ]
+        .map(str::to_owned),
     );
     let t0 = Instant::now();
     let llc_log = std::fs::File::create(s.dir.join("llc-arm.log")).unwrap();
@@ -144,7 +151,10 @@ fn a_fresh_llc_arm_under_a_lockstep_replay_of_its_recorded_inputs_publishes_its_
     let wall = t0.elapsed();
     let log = std::fs::read_to_string(s.dir.join("replay.log")).unwrap_or_default();
     assert!(llc_st.success(), "llc-arm: {llc_st}");
-    assert!(replay_st.success(), "handarm-replay: {replay_st}; its log:\n{log}");
+    assert!(
+        replay_st.success(),
+        "handarm-replay: {replay_st}; its log:\n{log}"
+    );
     assert!(log.contains("(0 lost)"), "the capture lost samples: {log}");
 
     let mut compared = 0;

@@ -292,7 +292,10 @@ mod tests {
                 MsgType::SimClock
             };
             assert_eq!(other.visit(Back(back)), None, "{t:?} taken as {other:?}");
-            assert!(t.decode_cdr(&bytes[..bytes.len() - 1]).is_err(), "{t:?} cut short");
+            assert!(
+                t.decode_cdr(&bytes[..bytes.len() - 1]).is_err(),
+                "{t:?} cut short"
+            );
         }
     }
 

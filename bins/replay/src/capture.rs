@@ -171,16 +171,18 @@ impl Capture {
                 }
                 buf.clear();
                 let h = *m.header();
-                let r = ros2::encode(m, buf).map_err(|e| e.to_string()).and_then(|()| {
-                    let header = MessageHeader {
-                        channel_id: id,
-                        sequence: h.seq as u32,
-                        log_time: h.stamp_ns + off,
-                        publish_time: h.stamp_ns + off,
-                    };
-                    w.write_to_known_channel(&header, buf)
-                        .map_err(|e| e.to_string())
-                });
+                let r = ros2::encode(m, buf)
+                    .map_err(|e| e.to_string())
+                    .and_then(|()| {
+                        let header = MessageHeader {
+                            channel_id: id,
+                            sequence: h.seq as u32,
+                            log_time: h.stamp_ns + off,
+                            publish_time: h.stamp_ns + off,
+                        };
+                        w.write_to_known_channel(&header, buf)
+                            .map_err(|e| e.to_string())
+                    });
                 match r {
                     Ok(()) => *written += 1,
                     Err(what) => {

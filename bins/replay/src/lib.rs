@@ -237,7 +237,10 @@ pub fn run(cli: &Cli) -> Result<Done, ReplayError> {
                 .filter(|s| s.service != clock && !published.contains(&s.service.as_str()))
                 .collect();
             let run = BTreeMap::from([
-                ("clock".to_owned(), format!("{:?}", cli.rt.clock).to_lowercase()),
+                (
+                    "clock".to_owned(),
+                    format!("{:?}", cli.rt.clock).to_lowercase(),
+                ),
                 ("domain".to_owned(), names.domain().to_owned()),
                 ("replay_of".to_owned(), rec.path.display().to_string()),
             ]);
@@ -371,7 +374,10 @@ fn lockstep(
         p.supervise(&tick, &mut stats, dt)?;
         master.poll()?;
         if had_participants && master.participant_count() == 0 {
-            tracing::warn!(tick = tick.k, "every participant left before the recording's end");
+            tracing::warn!(
+                tick = tick.k,
+                "every participant left before the recording's end"
+            );
             return Ok(published);
         }
     }
