@@ -10,7 +10,7 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use handarm_msgs::catalog::{AnyMsg, MsgType};
-use handarm_msgs::{ArmJointState, Header, PalmGoal, ServiceNames, ros2};
+use handarm_msgs::{ArmJointState, Header, PalmGoal, ServiceNames, SimClock, ros2};
 use handarm_runtime::{Runtime, monotonic_ns};
 use handarm_testkit::process::{ChildGuard, domain_files, unique_domain};
 
@@ -52,8 +52,8 @@ fn scratch(tag: &str) -> (String, Dir) {
     (domain, Dir(dir))
 }
 
-/// Writes a real-time recording of `/arm/joint_state` (SAMPLES, q[0] = i, SPACING_NS apart)
-/// and one `/arm/palm_goal`, in the recorder's layout.
+/// Writes a real-time recording of `/arm/joint_state` (SAMPLES, q[0] = i, SPACING_NS apart),
+/// one `/arm/palm_goal` and one `/sim/clock`, in the recorder's layout.
 fn write_recording(path: &Path) {
     let mut w = mcap::Writer::new(std::io::BufWriter::new(
         std::fs::File::create(path).unwrap(),
@@ -78,6 +78,7 @@ fn write_recording(path: &Path) {
     };
     let js = channel(MsgType::ArmJointState, "arm/joint_state");
     let goal = channel(MsgType::PalmGoal, "arm/palm_goal");
+    let clock = channel(MsgType::SimClock, "sim/clock");
     let mut put = |ch: u16, msg: AnyMsg| {
         let mut buf = Vec::new();
         ros2::encode(&msg, &mut buf).unwrap();
@@ -100,6 +101,18 @@ fn write_recording(path: &Path) {
                 seq: 0,
                 stamp_ns: FIRST_STAMP_NS,
             },
+            ..Default::default()
+        }
+        .into(),
+    );
+    put(
+        clock,
+        SimClock {
+            header: Header {
+                seq: 0,
+                stamp_ns: FIRST_STAMP_NS,
+            },
+            dt_ns: 1_000_000,
             ..Default::default()
         }
         .into(),
@@ -203,6 +216,11 @@ fn options_a_replay_does_not_take_are_refused_naming_them() {
         &domain,
         &[r, "--expect", "llc-arm"],
         &["--expect llc-arm", "--clock lockstep"],
+    );
+    refused(
+        &domain,
+        &[r, "--clock", "lockstep", "--topics", "sim/clock"],
+        &["/sim/clock cannot be replayed with --clock lockstep"],
     );
 }
 
