@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-/// The binaries the shipped launch files start.
+/// The binaries the system tests start: the shipped launch files' and the tools (report, replay).
 pub const BINARIES: [&str; 11] = [
     "handarm-launch",
     "sim-fused",

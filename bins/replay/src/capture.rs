@@ -201,7 +201,7 @@ impl Capture {
     }
 
     /// Drains the taps a last time, writes metadata `recording` (per channel
-    /// "<written> <lost>", as the recorder does) and completes the file.
+    /// `"<written> <lost>"`, as the recorder does) and completes the file.
     pub fn finish(mut self) -> Result<CaptureStats, ReplayError> {
         self.drain()?;
         let err = |what: String| ReplayError::Capture {
