@@ -55,7 +55,7 @@ const PROCESSES: [&str; 12] = [
     "mlc-master",
 ];
 
-fn free_port() -> String {
+pub(crate) fn free_port() -> String {
     let l = TcpListener::bind("127.0.0.1:0").expect("a free port");
     l.local_addr().unwrap().to_string()
 }
@@ -71,23 +71,23 @@ fn live_bin_present() {
 
 /// One channel as advertised.
 #[derive(Debug, Clone)]
-struct Channel {
+pub(crate) struct Channel {
     id: u64,
     encoding: String,
     schema_name: String,
     schema_encoding: String,
-    schema: Value,
+    pub(crate) schema: Value,
 }
 
-struct Client {
+pub(crate) struct Client {
     ws: WebSocket<TcpStream>,
-    channels: BTreeMap<String, Channel>,
+    pub(crate) channels: BTreeMap<String, Channel>,
     server_info: Option<Value>,
 }
 
 impl Client {
     /// A client offering only the specification's subprotocol name.
-    fn connect(addr: &str) -> Client {
+    pub(crate) fn connect(addr: &str) -> Client {
         Self::offering(addr, SPEC, SPEC)
     }
 
@@ -165,7 +165,7 @@ impl Client {
     }
 
     /// Reads until every topic of `want` is advertised.
-    fn wait_for_channels(&mut self, want: &BTreeSet<String>, timeout: Duration) {
+    pub(crate) fn wait_for_channels(&mut self, want: &BTreeSet<String>, timeout: Duration) {
         let t0 = Instant::now();
         loop {
             let have: BTreeSet<String> = self.channels.keys().cloned().collect();
@@ -183,7 +183,7 @@ impl Client {
     }
 
     /// Subscribes to `topics`, subscription id = the index in `topics`.
-    fn subscribe(&mut self, topics: &[&str]) {
+    pub(crate) fn subscribe(&mut self, topics: &[&str]) {
         let subs: Vec<Value> = topics
             .iter()
             .enumerate()
@@ -195,7 +195,7 @@ impl Client {
 
     /// Reads `messageData` frames until `enough` says so; returns per subscription id the
     /// payloads as JSON.
-    fn collect(
+    pub(crate) fn collect(
         &mut self,
         timeout: Duration,
         enough: impl Fn(&BTreeMap<u32, Vec<Value>>) -> bool,
@@ -275,7 +275,7 @@ fn violations(schema: &Value, v: &Value, at: &str, out: &mut Vec<String>) {
     }
 }
 
-fn assert_of_schema(topic: &str, schema: &Value, msgs: &[Value]) {
+pub(crate) fn assert_of_schema(topic: &str, schema: &Value, msgs: &[Value]) {
     assert!(
         schema["required"].as_array().is_some_and(|r| !r.is_empty()),
         "{topic}: the schema requires no field"

@@ -14,7 +14,11 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use handarm_launch::LaunchFile;
+use handarm_msgs::catalog::MsgType;
+use handarm_msgs::{TaskState, ros2};
 use handarm_system_tests::{Scratch, bin_dir, root};
+
+use crate::live::{Client, assert_of_schema, free_port};
 
 const LAUNCH: &str = "tests/recording/short-lockstep.toml";
 /// llc-arm's inputs, which the replay publishes.
@@ -184,5 +188,124 @@ fn a_fresh_llc_arm_under_a_lockstep_replay_of_its_recorded_inputs_publishes_its_
         compared += got.len();
     }
     eprintln!("{compared} messages byte-identical ({end}); replay and LLC took {wall:?}");
+    s.assert_no_shm_leftovers();
+}
+
+/// A viewer on a replay: the live view (`live`, as the launcher starts it, here alone on a
+/// domain of its own) serves a real-time replay of the whole recording to a WebSocket
+/// client offering the protocol's subprotocol, as the Foxglove app connects: `/task/state`
+/// and `/tf` of their schemas, the task's phases in the recorded order, the robot's and the
+/// object's frames; the replay ends by itself, the live view stops on SIGTERM, both exit 0
+/// and nothing is left in shared memory.
+#[test]
+fn a_recording_replayed_in_real_time_is_watched_in_the_live_view() {
+    let rec = Scratch::new("replay-live-rec");
+    rec.launch(LAUNCH, &["--quiet"]).assert_success();
+    let recording = rec.run_dir().join("run.mcap");
+    let recorded_phases: Vec<u64> = messages(&recording, "/task/state")
+        .iter()
+        .map(|(_, _, b)| {
+            let st: TaskState = ros2::decode(b, MsgType::TaskState).expect("TaskState");
+            u64::from(st.phase_index)
+        })
+        .collect();
+
+    let s = Scratch::new("replay-live");
+    std::fs::create_dir_all(s.run_dir()).unwrap();
+    let addr = free_port();
+    let live_log = std::fs::File::create(s.dir.join("live.log")).unwrap();
+    let mut live = Kid(
+        Some(
+            Command::new(bin_dir().join("live"))
+                .args(["--listen", &addr, "--domain", &s.domain, "--run-dir"])
+                .arg(s.run_dir())
+                .arg("--robot-urdf")
+                .arg(root().join("robots/handarm.urdf"))
+                .arg("--robot-tendons")
+                .arg(root().join("robots/handarm.toml"))
+                .arg("--scene")
+                .arg(root().join("scenes/thesis.toml"))
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(live_log)
+                .spawn()
+                .expect("start live"),
+        ),
+        "live",
+    );
+    let ready = s.run_dir().join("live.ready");
+    let t0 = Instant::now();
+    while !ready.is_file() {
+        assert!(
+            t0.elapsed() < TIMEOUT,
+            "no {} after {TIMEOUT:?}; its log:\n{}",
+            ready.display(),
+            std::fs::read_to_string(s.dir.join("live.log")).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let mut client = Client::connect(&addr);
+    let want = ["/task/state", "/tf"].map(String::from).into();
+    client.wait_for_channels(&want, Duration::from_secs(10));
+
+    let replay_log = std::fs::File::create(s.dir.join("replay.log")).unwrap();
+    let mut replay = Kid(
+        Some(
+            Command::new(bin_dir().join("handarm-replay"))
+                .arg(&recording)
+                .args(["--domain", &s.domain])
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(replay_log)
+                .spawn()
+                .expect("start handarm-replay"),
+        ),
+        "handarm-replay",
+    );
+    client.subscribe(&["/task/state", "/tf"]);
+    let frames = 1 + 6 + 4 * 5 + 1;
+    let got = client.collect(TIMEOUT, |g| {
+        g.get(&0).is_some_and(|v| v.len() >= 60)
+            && g.get(&1).is_some_and(|v| v.len() >= 10 * frames)
+    });
+    assert_of_schema(
+        "/task/state",
+        &client.channels["/task/state"].schema,
+        &got[&0],
+    );
+    assert_of_schema("/tf", &client.channels["/tf"].schema, &got[&1]);
+    // the phases as recorded: each one seen live is the recording's next one or later
+    let live_phases: Vec<u64> = got[&0]
+        .iter()
+        .map(|m| m["phase_index"].as_u64().expect("phase_index"))
+        .collect();
+    let mut at = 0;
+    for p in &live_phases {
+        at += recorded_phases[at..]
+            .iter()
+            .position(|r| r == p)
+            .unwrap_or_else(|| panic!("live phases {live_phases:?} are not in the recorded order"));
+    }
+    let children: std::collections::BTreeSet<&str> = got[&1]
+        .iter()
+        .map(|m| m["child_frame_id"].as_str().unwrap())
+        .collect();
+    for f in ["base_link", "palm", "thumb_tip", "object"] {
+        assert!(children.contains(f), "/tf has no frame {f}: {children:?}");
+    }
+    let replay_st = replay.wait();
+    assert!(
+        replay_st.success(),
+        "handarm-replay: {replay_st}; its log:\n{}",
+        std::fs::read_to_string(s.dir.join("replay.log")).unwrap_or_default()
+    );
+    drop(client);
+    live.term();
+    let live_st = live.wait();
+    assert!(
+        live_st.success(),
+        "live: {live_st}; its log:\n{}",
+        std::fs::read_to_string(s.dir.join("live.log")).unwrap_or_default()
+    );
     s.assert_no_shm_leftovers();
 }
