@@ -23,13 +23,14 @@ use serde_json::Value;
 
 /// The bound on the joint estimate's largest error over the grasp, rad, every joint: near
 /// enough to the truth for the VLLC's law and the LLC to hold the object on the estimate.
-/// Not yet the 2 mrad the design aims at, for two errors that add up on the distal joints:
-/// the motor angle between Present Position ticks (on joint 4 one tick, 1.53 mrad of motor
-/// angle, moves the estimate by about as much), and, at the start of the manipulate phase,
-/// when joints 3 and 4 turn fastest under a changing load, the estimate trailing them by
-/// the age of the servos' reading (the plant's sample through the emulated servo and the
-/// bus), longer whenever a process of the chain misses its cycle.
-const BOUND_RAD: f64 = 3e-3;
+/// It holds while every process of the chain (plant-sim, the emulated servos, vllc-finger)
+/// keeps its cycle, as here, where the test runs alone on the machine: the largest errors
+/// come at the start of the manipulate phase, when joints 3 and 4 turn fastest under a
+/// changing load, from the motor angle between Present Position ticks (on joint 4 one
+/// tick, 1.53 mrad of motor angle, moves the estimate by about as much) and the estimate
+/// trailing the joints by the age of the servos' reading; on a machine loaded enough for
+/// the chain to miss cycles that age grows, and so does the error.
+const BOUND_RAD: f64 = 2e-3;
 
 /// The bound on the root mean square error over the grasp, rad, every joint: the estimate
 /// is right on average, not only within a bound at its worst (no steady bias from the
@@ -96,7 +97,7 @@ impl Errors {
 }
 
 #[test]
-fn without_joint_sensors_the_loaded_estimate_completes_the_task_within_3_mrad_of_the_truth() {
+fn without_joint_sensors_the_loaded_estimate_completes_the_task_within_2_mrad_of_the_truth() {
     let s = Scratch::new("hw-none");
     let launch = variant(&s);
     let mut launcher = s.spawn(&launch, &["--quiet", "--no-record"]);
