@@ -52,7 +52,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use clap::Parser;
 use foxglove::websocket::{ChannelView, Client, ServerListener};
 use foxglove::{Context, PartialMetadata, RawChannel, Schema};
-use handarm_msgs::catalog::{AnyMsg, MsgType, MsgVisitor, Payload};
+use handarm_msgs::catalog::{AnyMsg, MsgType};
 use handarm_recorder::schema::{
     FRAME_TRANSFORM, SCENE_UPDATE, frame_transform_schema, scene_update_schema,
 };
@@ -60,7 +60,7 @@ use handarm_recorder::view::{
     self, ROBOT_DESCRIPTION_TOPIC, RobotView, SCENE_TOPIC, STRING_SCHEMA, TF_TOPIC,
 };
 use handarm_recorder::writer::{Priority, lower_priority};
-use handarm_runtime::{Args, ClockMode, Flow, LogFormat, Process, Runtime, RuntimeError, Tap};
+use handarm_runtime::{AnyTap, Args, ClockMode, Flow, LogFormat, Process, Runtime, RuntimeError};
 
 mod error;
 pub mod front;
@@ -214,30 +214,11 @@ pub fn check(cli: &Cli) -> Result<(), LiveError> {
     Ok(())
 }
 
-/// A tap of any payload type: its newest sample.
-trait Newest {
-    /// Takes every sample the tap holds and returns the newest, if any came.
-    fn newest(&mut self) -> Result<Option<AnyMsg>, RuntimeError>;
-}
-
-impl<T: Payload> Newest for Tap<T> {
-    fn newest(&mut self) -> Result<Option<AnyMsg>, RuntimeError> {
-        let mut last = None;
-        self.drain(|v| last = Some(*v))?;
-        Ok(last.map(Into::into))
-    }
-}
-
-struct OpenTap<'a> {
-    rt: &'a Runtime,
-    service: &'a str,
-}
-
-impl MsgVisitor for OpenTap<'_> {
-    type Output = Result<Box<dyn Newest>, RuntimeError>;
-    fn visit<T: Payload>(self) -> Self::Output {
-        Ok(Box::new(self.rt.tap::<T>(self.service)?))
-    }
+/// Takes every sample `tap` holds and returns the newest, if any came.
+fn newest(tap: &mut dyn AnyTap) -> Result<Option<AnyMsg>, RuntimeError> {
+    let mut last = None;
+    tap.drain_any(&mut |m| last = Some(m))?;
+    Ok(last)
 }
 
 /// Sets a flag when a client subscribes to `/scene` or `/robot_description`, so that the
@@ -257,7 +238,7 @@ impl ServerListener for Subscriptions {
 /// One payload channel: its tap, its Foxglove channel, the stamp and sequence number of the
 /// sample sent last.
 struct Served {
-    tap: Box<dyn Newest>,
+    tap: Box<dyn AnyTap>,
     channel: Arc<RawChannel>,
     msg: MsgType,
     sent: Option<(u64, u64)>,
@@ -325,10 +306,7 @@ impl LiveNode {
         for spec in handarm_recorder::channels(rt.names(), &procs) {
             let schema = serde_json::to_vec(&payload_schema(spec.msg)).unwrap_or_default();
             let channel = json_channel(&ctx, &spec.topic, spec.msg.type_name(), schema)?;
-            let tap = spec.msg.visit(OpenTap {
-                rt,
-                service: &spec.service,
-            })?;
+            let tap = rt.any_tap(spec.msg, &spec.service)?;
             served.push(Served {
                 tap,
                 channel,
@@ -436,7 +414,7 @@ impl LiveNode {
     pub fn cycle(&mut self, now_ns: u64) -> Result<Flow, LiveError> {
         let mut truth: Option<u64> = None;
         for s in &mut self.served {
-            let Some(msg) = s.tap.newest()? else {
+            let Some(msg) = newest(s.tap.as_mut())? else {
                 continue;
             };
             let h = *msg.header();

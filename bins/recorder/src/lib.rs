@@ -37,8 +37,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use clap::Parser;
-use handarm_msgs::catalog::{MsgVisitor, Payload, TOPICS};
-use handarm_runtime::{Args, ClockMode, Flow, Process, Runtime, RuntimeError, TAP_BUFFER, Tap};
+use handarm_msgs::catalog::TOPICS;
+use handarm_runtime::{AnyTap, Args, ClockMode, Flow, Process, Runtime, RuntimeError, TAP_BUFFER};
 use serde_json::Value;
 
 mod error;
@@ -168,40 +168,6 @@ pub fn attachment_names(
         out.push((name, path.to_owned()));
     }
     Ok(out)
-}
-
-/// A tap of any payload type, behind one interface for the drain loop.
-trait Source {
-    /// Copies every sample the tap holds into `out` as channel `ch`.
-    fn drain(&mut self, ch: u16, out: &mut Vec<Rec>) -> Result<usize, RuntimeError>;
-    /// Samples lost so far.
-    fn lost(&self) -> u64;
-}
-
-impl<T: Payload> Source for Tap<T> {
-    fn drain(&mut self, ch: u16, out: &mut Vec<Rec>) -> Result<usize, RuntimeError> {
-        Tap::drain(self, |v| {
-            out.push(Rec {
-                ch,
-                msg: (*v).into(),
-            })
-        })
-    }
-    fn lost(&self) -> u64 {
-        Tap::lost(self)
-    }
-}
-
-struct OpenTap<'a> {
-    rt: &'a Runtime,
-    service: &'a str,
-}
-
-impl MsgVisitor for OpenTap<'_> {
-    type Output = Result<Box<dyn Source>, RuntimeError>;
-    fn visit<T: Payload>(self) -> Self::Output {
-        Ok(Box::new(self.rt.tap::<T>(self.service)?))
-    }
 }
 
 /// The recorded channels of a run of `processes` in `domain`, in catalog order.
@@ -363,7 +329,7 @@ pub fn run(cli: &Cli) -> Result<RecordingStats, RecorderError> {
 /// ([`run`]); a process that runs several nodes runs it beside them, its taps then fed in
 /// that process ([`Runtime::deliver_in_process`]).
 pub struct RecorderNode {
-    sources: Vec<Box<dyn Source>>,
+    sources: Vec<Box<dyn AnyTap>>,
     handle: writer::WriterHandle,
     run_dir: PathBuf,
     clock: ClockMode,
@@ -400,12 +366,9 @@ impl RecorderNode {
             procs.push(PROCESS_NAME);
         }
         let specs = channels(rt.names(), &procs);
-        let mut sources: Vec<Box<dyn Source>> = Vec::with_capacity(specs.len());
+        let mut sources: Vec<Box<dyn AnyTap>> = Vec::with_capacity(specs.len());
         for s in &specs {
-            sources.push(s.msg.visit(OpenTap {
-                rt,
-                service: &s.service,
-            })?);
+            sources.push(rt.any_tap(s.msg, &s.service)?);
         }
         let out = cli
             .out
@@ -464,7 +427,8 @@ impl RecorderNode {
 
     fn drain_all(&mut self, batch: &mut Vec<Rec>) -> Result<(), RuntimeError> {
         for (i, s) in self.sources.iter_mut().enumerate() {
-            s.drain(i as u16, batch)?;
+            let ch = i as u16;
+            s.drain_any(&mut |msg| batch.push(Rec { ch, msg }))?;
         }
         Ok(())
     }

@@ -13,44 +13,17 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use handarm_msgs::catalog::{AnyMsg, MsgType, MsgVisitor, Payload};
+use handarm_msgs::catalog::MsgType;
 use handarm_msgs::ros2;
 use handarm_recorder::ChannelSpec;
-use handarm_runtime::{Runtime, RuntimeError, Tap};
+use handarm_runtime::{AnyTap, Runtime};
 use mcap::records::MessageHeader;
 
 use crate::ReplayError;
 
-/// A tap of any payload type.
-trait Source {
-    fn drain(&mut self, f: &mut dyn FnMut(&AnyMsg)) -> Result<usize, RuntimeError>;
-    fn lost(&self) -> u64;
-}
-
-impl<T: Payload> Source for Tap<T> {
-    fn drain(&mut self, f: &mut dyn FnMut(&AnyMsg)) -> Result<usize, RuntimeError> {
-        Tap::drain(self, |v| f(&(*v).into()))
-    }
-    fn lost(&self) -> u64 {
-        Tap::lost(self)
-    }
-}
-
-struct OpenTap<'a> {
-    rt: &'a Runtime,
-    service: &'a str,
-}
-
-impl MsgVisitor for OpenTap<'_> {
-    type Output = Result<Box<dyn Source>, RuntimeError>;
-    fn visit<T: Payload>(self) -> Self::Output {
-        Ok(Box::new(self.rt.tap::<T>(self.service)?))
-    }
-}
-
 struct Captured {
     topic: String,
-    tap: Box<dyn Source>,
+    tap: Box<dyn AnyTap>,
     id: u16,
     written: u64,
 }
@@ -131,10 +104,7 @@ impl Capture {
             let id = w
                 .add_channel(sid, &s.topic, ros2::MESSAGE_ENCODING, &meta)
                 .map_err(|e| err(e.to_string()))?;
-            let tap = s.msg.visit(OpenTap {
-                rt,
-                service: &s.service,
-            })?;
+            let tap = rt.any_tap(s.msg, &s.service)?;
             channels.push(Captured {
                 topic: s.topic.clone(),
                 tap,
@@ -165,7 +135,8 @@ impl Capture {
             let (w, buf, off, path) = (&mut self.w, &mut self.buf, self.log_offset_ns, &self.path);
             let written = &mut c.written;
             let (id, topic) = (c.id, &c.topic);
-            n += c.tap.drain(&mut |m| {
+            n += c.tap.drain_any(&mut |m| {
+                let m = &m;
                 if failed.is_some() {
                     return;
                 }

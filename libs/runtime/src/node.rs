@@ -17,7 +17,7 @@
 use crate::RuntimeError;
 use crate::domain_lock::DomainLock;
 use crate::ports::{InputKind, LocalTopic, Publisher, Subscriber};
-use crate::tap::{TAP_BUFFER, Tap};
+use crate::tap::{AnyTap, TAP_BUFFER, Tap};
 use handarm_msgs::{ServiceNames, Stamped};
 use iceoryx2::prelude::*;
 use std::fmt::Debug;
@@ -415,6 +415,16 @@ impl Runtime {
             .create()
             .map_err(|e| RuntimeError::port(service, "tap", e))?;
         Ok(Tap::new(service.to_owned(), inner))
+    }
+
+    /// A tap of the catalog payload type `t` on the full service name `service`, its type
+    /// erased ([`AnyTap`]): for tools that pick their topics at run time.
+    pub fn any_tap(
+        &self,
+        t: handarm_msgs::catalog::MsgType,
+        service: &str,
+    ) -> Result<Box<dyn AnyTap>, RuntimeError> {
+        t.visit(crate::tap::OpenAnyTap { rt: self, service })
     }
 
     /// How many publishers the full service name `service` has now, in every process of the

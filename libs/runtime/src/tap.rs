@@ -13,6 +13,7 @@ use crate::RuntimeError;
 use crate::node::Ipc;
 use crate::ports::{LocalTopic, Origin as From, Source};
 use handarm_msgs::Stamped;
+use handarm_msgs::catalog::{AnyMsg, MsgVisitor, Payload};
 use iceoryx2::prelude::ZeroCopySend;
 use std::fmt::Debug;
 use std::rc::Rc;
@@ -130,11 +131,53 @@ impl<T: Debug + ZeroCopySend + Stamped + Copy + 'static> Tap<T> {
     }
 }
 
+/// A [`Tap`] of any catalog payload with its type erased, for tools that tap the topics of
+/// a run chosen at run time (the recorder, the live view, the replay's capture), opened by
+/// [`Runtime::any_tap`](crate::Runtime::any_tap).
+pub trait AnyTap {
+    /// Takes every sample out of the port, oldest first, and hands each to `f` as an
+    /// [`AnyMsg`]. Returns the number of samples taken.
+    fn drain_any(&mut self, f: &mut dyn FnMut(AnyMsg)) -> Result<usize, RuntimeError>;
+    /// Samples lost so far ([`Tap::lost`]).
+    fn lost(&self) -> u64;
+    /// The full service name.
+    fn service(&self) -> &str;
+}
+
+impl<T: Payload> AnyTap for Tap<T> {
+    fn drain_any(&mut self, f: &mut dyn FnMut(AnyMsg)) -> Result<usize, RuntimeError> {
+        self.drain(|v| f((*v).into()))
+    }
+
+    fn lost(&self) -> u64 {
+        Tap::lost(self)
+    }
+
+    fn service(&self) -> &str {
+        Tap::service(self)
+    }
+}
+
+/// Opens the [`AnyTap`] of the payload type visited
+/// ([`MsgType::visit`](handarm_msgs::catalog::MsgType::visit)).
+pub(crate) struct OpenAnyTap<'a> {
+    pub(crate) rt: &'a crate::Runtime,
+    pub(crate) service: &'a str,
+}
+
+impl MsgVisitor for OpenAnyTap<'_> {
+    type Output = Result<Box<dyn AnyTap>, RuntimeError>;
+    fn visit<T: Payload>(self) -> Self::Output {
+        Ok(Box::new(self.rt.tap::<T>(self.service)?))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::{Runtime, SUBSCRIBER_BUFFER};
     use handarm_msgs::ArmJointState;
+    use handarm_msgs::catalog::MsgType;
 
     fn domain(tag: &str) -> String {
         format!("tap-{tag}-{}", std::process::id())
@@ -195,5 +238,30 @@ mod tests {
         assert_eq!(tap.publishers_seen(), 2);
         assert_eq!(n + tap.lost(), 3 + 8);
         assert_eq!(tap.lost(), 8 - (n - 3));
+    }
+
+    #[test]
+    fn a_tap_opened_by_type_hands_out_every_sample_of_that_type_in_order() {
+        let rt = Runtime::new(&domain("any"), "t").unwrap();
+        let s = rt.names().custom("z");
+        let mut tap = rt.any_tap(MsgType::ArmJointState, &s).unwrap();
+        assert_eq!(tap.service(), s);
+        let mut publ = rt.publisher::<ArmJointState>(&s).unwrap();
+        for i in 0..5 {
+            let mut v = ArmJointState::default();
+            v.q[0] = i as f64;
+            publ.publish(100 + i, v).unwrap();
+        }
+        let mut seen = Vec::new();
+        let n = tap
+            .drain_any(&mut |m| match m {
+                AnyMsg::ArmJointState(v) => seen.push((v.header.seq, v.header.stamp_ns, v.q[0])),
+                other => panic!("a tap of ArmJointState gave {other:?}"),
+            })
+            .unwrap();
+        assert_eq!(n, 5);
+        let want: Vec<(u64, u64, f64)> = (0..5).map(|i| (i, 100 + i, i as f64)).collect();
+        assert_eq!(seen, want);
+        assert_eq!(tap.lost(), 0);
     }
 }
