@@ -1,0 +1,339 @@
+//! The bridge process on this host alone: bad input is refused with a non-zero exit and a
+//! message naming the option and the value (nothing left in `/dev/shm`); against a Zenoh
+//! peer of the test's own on loopback (one host, one clock), a bridge sends every sample of
+//! its export in order as a numbered frame carrying the sample's age, publishes every
+//! imported frame in order stamped arrival less the age the frame carries, and stops with
+//! an error naming the key and both types when a frame of another type arrives. Two hosts
+//! with their own clocks are tests/two_host.rs's.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use handarm_bridge::{KEY_PREFIX, wire};
+use handarm_msgs::catalog::{AnyMsg, MsgType};
+use handarm_msgs::{ArmJointState, PalmGoal, ServiceNames, ros2};
+use handarm_runtime::{Runtime, monotonic_ns, sleep_until_ns};
+use handarm_testkit::process::{domain_files, unique_domain};
+use zenoh::Wait;
+
+const BRIDGE: &str = env!("CARGO_BIN_EXE_bridge");
+
+/// A bridge child, its stderr in a file; killed and reaped when dropped.
+struct Kid {
+    child: Option<Child>,
+    log: PathBuf,
+}
+
+impl Kid {
+    fn spawn(log: PathBuf, args: &[&str]) -> Self {
+        let err = std::fs::File::create(&log).unwrap();
+        let child = Command::new(BRIDGE)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(err)
+            .env("RUST_LOG", "info")
+            .spawn()
+            .expect("spawn the bridge");
+        Self {
+            child: Some(child),
+            log,
+        }
+    }
+
+    fn log(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+}
+
+impl Drop for Kid {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// A folder of the test's own, removed when dropped.
+struct Dir(PathBuf);
+
+impl Drop for Dir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn scratch(tag: &str) -> Dir {
+    let d = std::env::temp_dir().join(unique_domain(tag));
+    std::fs::create_dir_all(&d).unwrap();
+    Dir(d)
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn wait_for_file(path: &Path, kids: &[&Kid], timeout: Duration) {
+    let t0 = Instant::now();
+    while !path.is_file() {
+        assert!(
+            t0.elapsed() < timeout,
+            "{} not written in {timeout:?}; logs:\n{}",
+            path.display(),
+            kids.iter()
+                .map(|k| k.log())
+                .collect::<Vec<_>>()
+                .join("\n---\n")
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn bad_input_is_refused_naming_the_option_and_the_value() {
+    let domain = unique_domain("bad");
+    let cases: &[(&[&str], &str)] = &[
+        (
+            &[
+                "--zenoh-listen",
+                "tcp/127.0.0.1:7447",
+                "--export",
+                "arm/nope",
+            ],
+            "--export arm/nope: not a topic of the catalog; its topics: arm/joint_state",
+        ),
+        (
+            &[
+                "--zenoh-connect",
+                "quic/127.0.0.1:7447",
+                "--import",
+                "arm/joint_state",
+            ],
+            "--zenoh-connect quic/127.0.0.1:7447: not an endpoint of this build",
+        ),
+        (&["--export", "arm/joint_state"], "no Zenoh endpoint"),
+        (
+            &[
+                "--zenoh-listen",
+                "tcp/127.0.0.1:7447",
+                "--export",
+                "task/state",
+                "--import",
+                "task/state",
+            ],
+            "--import task/state: already given with --export",
+        ),
+    ];
+    for (args, want) in cases {
+        let out = Command::new(BRIDGE)
+            .args(["--domain", &domain])
+            .args(*args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} accepted");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+    // --check accepts a good line without joining the domain
+    let out = Command::new(BRIDGE)
+        .args([
+            "--domain",
+            &domain,
+            "--check",
+            "--zenoh-listen",
+            "tcp/127.0.0.1:7447",
+        ])
+        .args([
+            "--export",
+            "arm/joint_state",
+            "--import",
+            "finger/0/tip_state",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("1 topic(s) to export, 1 to import"));
+    assert!(
+        domain_files(&domain).is_empty(),
+        "{:?}",
+        domain_files(&domain)
+    );
+}
+
+/// A Zenoh peer of the test's own, connected to the bridge at `endpoint`.
+fn peer(endpoint: &str) -> zenoh::Session {
+    let mut c = zenoh::Config::default();
+    for (k, v) in [
+        ("mode", r#""peer""#.to_owned()),
+        ("scouting/multicast/enabled", "false".to_owned()),
+        ("scouting/gossip/enabled", "false".to_owned()),
+        ("connect/endpoints", format!("[{endpoint:?}]")),
+    ] {
+        c.insert_json5(k, &v).unwrap();
+    }
+    zenoh::open(c).wait().unwrap()
+}
+
+#[test]
+fn a_bridge_sends_its_exports_with_their_age_and_restamps_its_imports_by_age() {
+    const N: u64 = 200;
+    const PERIOD_NS: u64 = 1_000_000;
+    /// the age of the samples given to the bridge, both ways
+    const AGE_NS: u64 = 5_000_000;
+    let dir = scratch("one");
+    let domain = unique_domain("one");
+    let names = ServiceNames::new(&domain).unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let ready = dir.0.join("ready");
+    let mut bridge = Kid::spawn(
+        dir.0.join("bridge.log"),
+        &[
+            "--domain",
+            &domain,
+            "--zenoh-listen",
+            &endpoint,
+            "--export",
+            "arm/joint_state",
+            "--import",
+            "arm/palm_goal",
+            "--ready-file",
+            ready.to_str().unwrap(),
+        ],
+    );
+    let rt = Runtime::guest(&domain, "test").unwrap();
+    let mut publ = rt
+        .publisher::<ArmJointState>(&names.arm_joint_state())
+        .unwrap();
+    let mut tap = rt.tap::<PalmGoal>(&names.arm_palm_goal()).unwrap();
+    let session = peer(&endpoint);
+    let frames = session
+        .declare_subscriber(format!("{KEY_PREFIX}/{}", names.arm_joint_state()))
+        .wait()
+        .unwrap();
+    let goals = session
+        .declare_publisher(format!("{KEY_PREFIX}/{}", names.arm_palm_goal()))
+        .wait()
+        .unwrap();
+    // ready: the bridge's export has a subscriber (ours) and a peer is connected
+    wait_for_file(&ready, &[&bridge], Duration::from_secs(20));
+
+    // export: each sample of the domain's topic is a frame, numbered, with its age
+    let start = monotonic_ns();
+    let mut stamps = Vec::with_capacity(N as usize);
+    for i in 0..N {
+        sleep_until_ns(start + i * PERIOD_NS);
+        let stamp = monotonic_ns() - AGE_NS;
+        stamps.push(stamp);
+        let mut s = ArmJointState::default();
+        s.q[0] = i as f64;
+        publ.publish(stamp, s).unwrap();
+    }
+    for (i, stamp) in stamps.iter().enumerate() {
+        let sample = frames
+            .recv_timeout(Duration::from_secs(5))
+            .unwrap()
+            .unwrap_or_else(|| panic!("frame {i} not received: {}", bridge.log()));
+        let got = monotonic_ns();
+        let bytes = sample.payload().to_bytes();
+        let f = wire::decode(&bytes).unwrap();
+        assert_eq!(f.number, i as u64);
+        assert_eq!(f.type_name, MsgType::ArmJointState.type_name());
+        let AnyMsg::ArmJointState(js) = MsgType::ArmJointState.decode_cdr(f.cdr).unwrap() else {
+            panic!("not a joint state")
+        };
+        assert_eq!(js.q[0], i as f64);
+        assert_eq!(js.header.stamp_ns, *stamp, "the stamp crosses as it was");
+        // the age is the sample's on this clock when the bridge sent it
+        assert!(
+            f.age_ns >= AGE_NS && stamp + f.age_ns <= got,
+            "frame {i}: age {}",
+            f.age_ns
+        );
+    }
+
+    // import: each frame is published here, stamped arrival less the age it carries
+    let mut cdr = Vec::new();
+    let mut frame = Vec::new();
+    let mut put_at = Vec::with_capacity(N as usize);
+    let mut seen: Vec<(u64, u64, u64)> = Vec::new();
+    for i in 0..N {
+        sleep_until_ns(start + (N + i) * PERIOD_NS);
+        let mut g = PalmGoal::default();
+        g.pose.position[0] = i as f64;
+        g.header.stamp_ns = 42; // another host's clock: not taken over
+        cdr.clear();
+        ros2::encode(&AnyMsg::from(g), &mut cdr).unwrap();
+        wire::encode(i, AGE_NS, MsgType::PalmGoal.type_name(), &cdr, &mut frame);
+        put_at.push(monotonic_ns());
+        goals.put(frame.clone()).wait().unwrap();
+        tap.drain(|g| seen.push((g.pose.position[0] as u64, g.header.stamp_ns, monotonic_ns())))
+            .unwrap();
+    }
+    let t0 = Instant::now();
+    while seen.len() < N as usize && t0.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(2));
+        tap.drain(|g| seen.push((g.pose.position[0] as u64, g.header.stamp_ns, monotonic_ns())))
+            .unwrap();
+    }
+    let order: Vec<u64> = seen.iter().map(|s| s.0).collect();
+    assert_eq!(
+        order,
+        (0..N).collect::<Vec<_>>(),
+        "every import once, in order"
+    );
+    assert_eq!(tap.lost(), 0, "the bridge numbers its samples from 0");
+    for w in seen.windows(2) {
+        assert!(w[1].1 > w[0].1, "stamps go forward: {w:?}");
+    }
+    for &(i, stamp, read) in &seen {
+        let put = put_at[i as usize];
+        // one clock here: arrival - age lies between the put less the age and the read
+        assert!(
+            stamp >= put - AGE_NS && stamp <= read - AGE_NS,
+            "import {i}: stamp {stamp}, put {put}, read {read}"
+        );
+    }
+
+    // a frame of another type stops the bridge, naming the key and both types
+    wire::encode(N, 0, "handarm.Other.v9", &cdr, &mut frame);
+    goals.put(frame.clone()).wait().unwrap();
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(st) = bridge.child.as_mut().unwrap().try_wait().unwrap() {
+            bridge.child = None;
+            break st;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "bridge still running: {}",
+            bridge.log()
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    assert!(!status.success());
+    let log = bridge.log();
+    assert!(
+        log.contains(&format!(
+            "{KEY_PREFIX}/{}: the peer sends handarm.Other.v9, this host's topic carries {}",
+            names.arm_palm_goal(),
+            MsgType::PalmGoal.type_name()
+        )),
+        "{log}"
+    );
+    drop((publ, tap, rt));
+    assert!(
+        domain_files(&domain).is_empty(),
+        "{:?}",
+        domain_files(&domain)
+    );
+}
