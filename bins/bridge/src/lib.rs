@@ -12,9 +12,11 @@
 //! - Zenoh: peer mode, TCP only (`--zenoh-listen tcp/ADDR:PORT` on one host,
 //!   `--zenoh-connect tcp/ADDR:PORT` on the other), multicast scouting and gossip off, so a
 //!   bridge meets exactly the peer it is told of; a silent peer is dropped after the lease
-//!   ([`LEASE_MS`]). Samples go express (no batching), at real-time priority, and are
-//!   dropped rather than queued when the link is congested: newest wins, as in a
-//!   subscriber's buffer.
+//!   ([`LEASE_MS`]). Samples go at real-time priority, with Zenoh's adaptive batching
+//!   (messages share a batch only while the link or its send thread lags, so a late send
+//!   thread delays samples instead of dropping them) and the priority's send queue at its
+//!   largest; a link congested beyond that drops rather than blocks the bridge: newest
+//!   wins, as in a subscriber's buffer.
 //! - On the wire each sample is a [`wire`] frame: its CDR bytes with the payload's versioned
 //!   type name, checked on arrival (a peer with another message version stops the bridge with
 //!   an error naming the topic and both types).
@@ -230,6 +232,9 @@ pub fn zenoh_config(cli: &Cli) -> Result<zenoh::Config, BridgeError> {
         ),
         ("transport/link/tx/lease", lease.as_str()),
         ("transport/link/tx/keep_alive", "4"),
+        // the real-time priority's queue at its largest (16 batches, allocated as needed):
+        // a descheduled send thread must not make Zenoh drop samples of a quiet link
+        ("transport/link/tx/queue/size/real_time", "16"),
     ] {
         c.insert_json5(key, value)
             .map_err(zenoh_err(format!("config {key} = {value}")))?;
@@ -443,7 +448,6 @@ impl Bridge {
                 .declare_publisher(key.clone())
                 .congestion_control(CongestionControl::Drop)
                 .priority(Priority::RealTime)
-                .express(true)
                 .wait()
                 .map_err(zenoh_err(format!("publisher on {key}")))?;
             exports.push(Export {
