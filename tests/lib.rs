@@ -11,8 +11,9 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-/// The binaries the system tests start: the shipped launch files' and the tools (report, replay).
-pub const BINARIES: [&str; 11] = [
+/// The binaries the system tests start: the shipped launch files' and the tools (report,
+/// replay, the bridge across hosts).
+pub const BINARIES: [&str; 12] = [
     "handarm-launch",
     "sim-fused",
     "plant-sim",
@@ -24,6 +25,7 @@ pub const BINARIES: [&str; 11] = [
     "handarm-report",
     "dxl-emu",
     "handarm-replay",
+    "bridge",
 ];
 
 /// The workspace root (shipped launch, robot, scene and task files live under it).

@@ -19,3 +19,4 @@ mod replay;
 mod robustness;
 mod thesis_task;
 mod truth;
+mod two_host;
