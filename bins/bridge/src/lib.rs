@@ -45,11 +45,11 @@ use std::time::Duration;
 
 use clap::Parser;
 use handarm_msgs::ServiceNames;
-use handarm_msgs::catalog::{AnyMsg, MsgType, MsgVisitor, Payload};
+use handarm_msgs::catalog::MsgType;
 use handarm_msgs::ros2;
 use handarm_runtime::{
-    Args, ClockMode, CycleStats, Process, Publisher, RunSummary, Runtime, RuntimeError, Tap, Tick,
-    monotonic_ns, sleep_until_ns,
+    AnyPublisher, AnyTap, Args, ClockMode, CycleStats, Process, RunSummary, Runtime, RuntimeError,
+    Tick, monotonic_ns, sleep_until_ns,
 };
 use zenoh::Wait;
 use zenoh::qos::{CongestionControl, Priority};
@@ -252,64 +252,10 @@ pub fn restamp(arrival_ns: u64, age_ns: u64, last: Option<u64>) -> u64 {
     }
 }
 
-/// A tap of any payload type.
-trait Source {
-    fn drain(&mut self, f: &mut dyn FnMut(&AnyMsg)) -> Result<usize, RuntimeError>;
-    fn lost(&self) -> u64;
-}
-
-impl<T: Payload> Source for Tap<T> {
-    fn drain(&mut self, f: &mut dyn FnMut(&AnyMsg)) -> Result<usize, RuntimeError> {
-        Tap::drain(self, |v| f(&(*v).into()))
-    }
-    fn lost(&self) -> u64 {
-        Tap::lost(self)
-    }
-}
-
-/// A publisher of any payload type.
-trait Sink {
-    fn publish(&mut self, stamp_ns: u64, msg: &AnyMsg) -> Result<(), RuntimeError>;
-}
-
-impl<T: Payload> Sink for Publisher<T> {
-    fn publish(&mut self, stamp_ns: u64, msg: &AnyMsg) -> Result<(), RuntimeError> {
-        // the frame was decoded as the topic's type: `from_any` always has one
-        if let Some(v) = T::from_any(msg) {
-            Publisher::publish(self, stamp_ns, v)?;
-        }
-        Ok(())
-    }
-}
-
-struct OpenTap<'a> {
-    rt: &'a Runtime,
-    service: &'a str,
-}
-
-impl MsgVisitor for OpenTap<'_> {
-    type Output = Result<Box<dyn Source>, RuntimeError>;
-    fn visit<T: Payload>(self) -> Self::Output {
-        Ok(Box::new(self.rt.tap::<T>(self.service)?))
-    }
-}
-
-struct OpenPublisher<'a> {
-    rt: &'a Runtime,
-    service: &'a str,
-}
-
-impl MsgVisitor for OpenPublisher<'_> {
-    type Output = Result<Box<dyn Sink>, RuntimeError>;
-    fn visit<T: Payload>(self) -> Self::Output {
-        Ok(Box::new(self.rt.publisher::<T>(self.service)?))
-    }
-}
-
 /// An exported topic: its tap and its Zenoh publisher.
 struct Export {
     key: String,
-    tap: Box<dyn Source>,
+    tap: Box<dyn AnyTap>,
     publisher: zenoh::pubsub::Publisher<'static>,
     sent: u64,
 }
@@ -319,7 +265,8 @@ impl Export {
     fn send(&mut self, cdr: &mut Vec<u8>) -> Result<usize, BridgeError> {
         let mut failed = None;
         let (key, publisher, sent) = (&self.key, &self.publisher, &mut self.sent);
-        let n = self.tap.drain(&mut |m| {
+        let n = self.tap.drain_any(&mut |m| {
+            let m = &m;
             if failed.is_some() {
                 return;
             }
@@ -350,7 +297,7 @@ impl Export {
 struct Import {
     key: String,
     msg: MsgType,
-    sink: Box<dyn Sink>,
+    sink: Box<dyn AnyPublisher>,
     /// the frame number expected next (None before the first)
     next: Option<u64>,
     last_stamp: Option<u64>,
@@ -399,7 +346,7 @@ impl Import {
         self.next = Some(f.number + 1);
         let stamp = restamp(a.at_ns, f.age_ns, self.last_stamp);
         self.last_stamp = Some(stamp);
-        self.sink.publish(stamp, &msg)?;
+        self.sink.publish_any(stamp, &msg)?;
         self.received += 1;
         Ok(())
     }
@@ -425,18 +372,12 @@ impl Bridge {
         let mut taps = Vec::with_capacity(plan.exports.len());
         for c in &plan.exports {
             let service = names.custom(&c.path);
-            taps.push(c.msg.visit(OpenTap {
-                rt,
-                service: &service,
-            })?);
+            taps.push(rt.any_tap(c.msg, &service)?);
         }
         let mut sinks = Vec::with_capacity(plan.imports.len());
         for c in &plan.imports {
             let service = names.custom(&c.path);
-            sinks.push(c.msg.visit(OpenPublisher {
-                rt,
-                service: &service,
-            })?);
+            sinks.push(rt.any_publisher(c.msg, &service)?);
         }
         let session = zenoh::open(zenoh_config(cli)?)
             .wait()

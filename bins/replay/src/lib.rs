@@ -33,10 +33,9 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::Parser;
-use handarm_msgs::catalog::{AnyMsg, MsgVisitor, Payload};
 use handarm_msgs::paths;
 use handarm_runtime::{
-    Args, ClockMode, CycleStats, LockstepMaster, Process, Publisher, RtOptions, Runtime,
+    AnyPublisher, Args, ClockMode, CycleStats, LockstepMaster, Process, RtOptions, Runtime,
     RuntimeError, STATS_WINDOW, Tick, apply_rt, monotonic_ns, sleep_until_ns,
 };
 
@@ -105,44 +104,6 @@ pub struct Done {
     pub capture: Option<(PathBuf, u64, u64)>,
 }
 
-/// A publisher of any payload type.
-trait Sink {
-    fn publish(&mut self, stamp_ns: u64, msg: &AnyMsg) -> Result<(), RuntimeError>;
-    /// Publishers of its topic in the domain besides this one.
-    fn others(&self, rt: &Runtime) -> Result<usize, RuntimeError>;
-    fn service(&self) -> &str;
-}
-
-impl<T: Payload> Sink for Publisher<T> {
-    fn publish(&mut self, stamp_ns: u64, msg: &AnyMsg) -> Result<(), RuntimeError> {
-        // a channel's samples were decoded as its type: `from_any` always has one
-        if let Some(v) = T::from_any(msg) {
-            Publisher::publish(self, stamp_ns, v)?;
-        }
-        Ok(())
-    }
-    fn others(&self, rt: &Runtime) -> Result<usize, RuntimeError> {
-        Ok(rt
-            .publisher_count::<T>(Publisher::service(self))?
-            .saturating_sub(1))
-    }
-    fn service(&self) -> &str {
-        Publisher::service(self)
-    }
-}
-
-struct OpenPublisher<'a> {
-    rt: &'a Runtime,
-    service: &'a str,
-}
-
-impl MsgVisitor for OpenPublisher<'_> {
-    type Output = Result<Box<dyn Sink>, RuntimeError>;
-    fn visit<T: Payload>(self) -> Self::Output {
-        Ok(Box::new(self.rt.publisher::<T>(self.service)?))
-    }
-}
-
 /// Checks the command line against the recording and loads it; nothing joins the domain.
 fn prepare(cli: &Cli) -> Result<Recording, ReplayError> {
     if let Some(rate) = cli.rt.rate {
@@ -179,7 +140,7 @@ pub fn check(cli: &Cli) -> Result<Plan, ReplayError> {
 
 /// The replay's ports: one publisher per selected channel, the capture if asked for.
 struct Ports {
-    sinks: Vec<Box<dyn Sink>>,
+    sinks: Vec<Box<dyn AnyPublisher>>,
     capture: Option<Capture>,
 }
 
@@ -187,7 +148,7 @@ impl Ports {
     /// Fails if another process publishes one of the replayed topics.
     fn check_alone(&self, rt: &Runtime, rec: &Recording) -> Result<(), ReplayError> {
         for (s, c) in self.sinks.iter().zip(&rec.channels) {
-            let others = s.others(rt)?;
+            let others = s.publisher_count(rt)?.saturating_sub(1);
             if others > 0 {
                 return Err(ReplayError::AlreadyPublished {
                     topic: c.topic.clone(),
@@ -217,10 +178,7 @@ pub fn run(cli: &Cli) -> Result<Done, ReplayError> {
     let mut sinks = Vec::with_capacity(rec.channels.len());
     for c in &rec.channels {
         let service = names.custom(&c.path);
-        sinks.push(c.msg.visit(OpenPublisher {
-            rt: &rt,
-            service: &service,
-        })?);
+        sinks.push(rt.any_publisher(c.msg, &service)?);
     }
     let capture_offset = match cli.rt.clock {
         // the stamps are the recorded ones less the base: the capture lines up with the file
@@ -316,7 +274,7 @@ fn realtime(p: &mut Process, rec: &Recording, ports: &mut Ports) -> Result<u64, 
         stats
             .lateness
             .record(monotonic_ns().saturating_sub(deadline));
-        ports.sinks[s.ch].publish(deadline, &s.msg)?;
+        ports.sinks[s.ch].publish_any(deadline, &s.msg)?;
         published += 1;
         stats.cycles = published;
     }
@@ -363,7 +321,7 @@ fn lockstep(
         while let Some(s) = rec.samples.get(next)
             && s.stamp_ns - base <= tick.t_ns
         {
-            ports.sinks[s.ch].publish(s.stamp_ns - base, &s.msg)?;
+            ports.sinks[s.ch].publish_any(s.stamp_ns - base, &s.msg)?;
             next += 1;
             published += 1;
         }

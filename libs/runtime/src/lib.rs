@@ -70,4 +70,4 @@ pub use realtime::{Flow, RealtimeExecutor, RtGranted, RtOptions, apply_rt, idle_
 pub use safety::{Finite, Health, Input, NO_INPUT, RangeCheck, is_fresh};
 pub use signals::StopFlag;
 pub use stats::{CycleStats, Summary, Window};
-pub use tap::{AnyTap, TAP_BUFFER, Tap};
+pub use tap::{AnyPublisher, AnyTap, TAP_BUFFER, Tap};

@@ -17,7 +17,7 @@
 use crate::RuntimeError;
 use crate::domain_lock::DomainLock;
 use crate::ports::{InputKind, LocalTopic, Publisher, Subscriber};
-use crate::tap::{AnyTap, TAP_BUFFER, Tap};
+use crate::tap::{AnyPublisher, AnyTap, TAP_BUFFER, Tap};
 use handarm_msgs::{ServiceNames, Stamped};
 use iceoryx2::prelude::*;
 use std::fmt::Debug;
@@ -425,6 +425,16 @@ impl Runtime {
         service: &str,
     ) -> Result<Box<dyn AnyTap>, RuntimeError> {
         t.visit(crate::tap::OpenAnyTap { rt: self, service })
+    }
+
+    /// A publisher of the catalog payload type `t` on the full service name `service`, its
+    /// type erased ([`AnyPublisher`]): for tools that pick their topics at run time.
+    pub fn any_publisher(
+        &self,
+        t: handarm_msgs::catalog::MsgType,
+        service: &str,
+    ) -> Result<Box<dyn AnyPublisher>, RuntimeError> {
+        t.visit(crate::tap::OpenAnyPublisher { rt: self, service })
     }
 
     /// How many publishers the full service name `service` has now, in every process of the

@@ -158,6 +158,50 @@ impl<T: Payload> AnyTap for Tap<T> {
     }
 }
 
+/// A [`Publisher`](crate::Publisher) of any catalog payload with its type erased, for tools
+/// that publish topics chosen at run time (the replay, the bridge across hosts), opened by
+/// [`Runtime::any_publisher`](crate::Runtime::any_publisher).
+pub trait AnyPublisher {
+    /// Publishes `msg` stamped `stamp_ns` if it is of the publisher's type; returns whether
+    /// it was.
+    fn publish_any(&mut self, stamp_ns: u64, msg: &AnyMsg) -> Result<bool, RuntimeError>;
+    /// How many publishers its service has now, in every process of the domain, this one
+    /// included.
+    fn publisher_count(&self, rt: &crate::Runtime) -> Result<usize, RuntimeError>;
+    /// The full service name.
+    fn service(&self) -> &str;
+}
+
+impl<T: Payload> AnyPublisher for crate::Publisher<T> {
+    fn publish_any(&mut self, stamp_ns: u64, msg: &AnyMsg) -> Result<bool, RuntimeError> {
+        match T::from_any(msg) {
+            Some(v) => self.publish(stamp_ns, v).map(|_| true),
+            None => Ok(false),
+        }
+    }
+
+    fn publisher_count(&self, rt: &crate::Runtime) -> Result<usize, RuntimeError> {
+        rt.publisher_count::<T>(crate::Publisher::service(self))
+    }
+
+    fn service(&self) -> &str {
+        crate::Publisher::service(self)
+    }
+}
+
+/// Opens the [`AnyPublisher`] of the payload type visited.
+pub(crate) struct OpenAnyPublisher<'a> {
+    pub(crate) rt: &'a crate::Runtime,
+    pub(crate) service: &'a str,
+}
+
+impl MsgVisitor for OpenAnyPublisher<'_> {
+    type Output = Result<Box<dyn AnyPublisher>, RuntimeError>;
+    fn visit<T: Payload>(self) -> Self::Output {
+        Ok(Box::new(self.rt.publisher::<T>(self.service)?))
+    }
+}
+
 /// Opens the [`AnyTap`] of the payload type visited
 /// ([`MsgType::visit`](handarm_msgs::catalog::MsgType::visit)).
 pub(crate) struct OpenAnyTap<'a> {
@@ -263,5 +307,17 @@ mod tests {
         let want: Vec<(u64, u64, f64)> = (0..5).map(|i| (i, 100 + i, i as f64)).collect();
         assert_eq!(seen, want);
         assert_eq!(tap.lost(), 0);
+        // a publisher opened by type takes a sample of its type and refuses another
+        let mut any = rt.any_publisher(MsgType::ArmJointState, &s).unwrap();
+        assert_eq!(any.service(), s);
+        assert_eq!(any.publisher_count(&rt).unwrap(), 2);
+        let sample = AnyMsg::ArmJointState(ArmJointState::default());
+        assert!(any.publish_any(200, &sample).unwrap());
+        let other = MsgType::SimClock.default_sample();
+        assert!(!any.publish_any(201, &other).unwrap());
+        let mut stamps = Vec::new();
+        tap.drain_any(&mut |m| stamps.push(m.header().stamp_ns))
+            .unwrap();
+        assert_eq!(stamps, [200]);
     }
 }
