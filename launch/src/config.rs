@@ -178,6 +178,21 @@ pub struct ProcessSpec {
     /// for it before starting the next process (default none: start the next at once)
     #[serde(default)]
     pub ready_file: Option<String>,
+    /// the `[[host]]` this process runs on (required when the file has `[[host]]`
+    /// sections, refused otherwise; see [`crate::hosts`])
+    #[serde(default)]
+    pub host: Option<String>,
+}
+
+/// One `[[host]]` entry: a machine that runs part of the process set (see [`crate::hosts`]).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HostSpec {
+    /// unique name, given to `handarm-launch FILE --host NAME` on that machine
+    pub name: String,
+    /// `tcp/ADDR:PORT`: where this host's bridge listens for the other host's (an address
+    /// of one of this machine's interfaces)
+    pub address: String,
 }
 
 fn yes() -> bool {
@@ -193,6 +208,9 @@ pub struct LaunchFile {
     /// the children, in start order (stopped in reverse order)
     #[serde(rename = "process")]
     pub processes: Vec<ProcessSpec>,
+    /// the machines of a run split across hosts, in order (none: one host)
+    #[serde(rename = "host", default)]
+    pub hosts: Vec<HostSpec>,
 }
 
 impl LaunchFile {
@@ -288,6 +306,7 @@ impl LaunchFile {
                 "no process has ends_run = true: nothing would end the run".into(),
             ));
         }
+        crate::hosts::check(self).map_err(bad)?;
         self.check_rates(path)
     }
 

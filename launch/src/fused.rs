@@ -84,6 +84,7 @@ pub fn fuse(launch: &LaunchFile) -> LaunchFile {
                 ends_run: false,
                 common_args: false,
                 ready_file: None,
+                host: None,
             });
         }
     }
@@ -108,6 +109,7 @@ pub fn fuse(launch: &LaunchFile) -> LaunchFile {
     LaunchFile {
         run: launch.run.clone(),
         processes,
+        hosts: Vec::new(),
     }
 }
 

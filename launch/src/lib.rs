@@ -15,6 +15,8 @@
 //! - [`summary`]: merges the processes' end-of-run files into `summary.json` with how the
 //!   run ended and the verdict (task and truth), prints it.
 //! - [`preflight`]: every child's command line with `--check`, before anything starts.
+//! - [`hosts`]: a run split across two machines (`[[host]]` sections, `--host NAME`): this
+//!   host's processes behind a bridge that carries the topics crossing to the other host.
 //! - [`fused`]: the one-process mode (`[run] clock = "fused"`): the nodes of the launch file
 //!   run in one `sim-fused` child.
 //!
@@ -47,6 +49,7 @@ pub fn __say(args: std::fmt::Arguments<'_>) {
 
 pub mod config;
 pub mod fused;
+pub mod hosts;
 pub mod live;
 pub mod monitor;
 pub mod preflight;
@@ -201,6 +204,10 @@ pub struct Cli {
     /// the live view's send rate, Hz (default: `[run] live_rate_hz`, else 30)
     #[arg(long, value_name = "HZ")]
     pub live_rate: Option<f64>,
+    /// run this host's part of a launch file with `[[host]]` sections (required for such a
+    /// file, refused for others)
+    #[arg(long, value_name = "NAME")]
+    pub host: Option<String>,
 }
 
 /// The launcher's exit codes.
@@ -342,6 +349,36 @@ pub fn lib_main(cli: Cli) -> Result<Report, LaunchError> {
         path: cli.launch_file.clone(),
         what,
     };
+    // a split run: from here on, the launch file is this host's part
+    let part = match (&cli.host, launch.hosts.is_empty()) {
+        (None, true) => None,
+        (None, false) => {
+            return Err(bad(format!(
+                "the file has [[host]] sections: give --host NAME (one of {})",
+                launch
+                    .hosts
+                    .iter()
+                    .map(|h| format!("{:?}", h.name))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
+        (Some(h), _) => {
+            let part = hosts::split(&launch, h).map_err(bad)?;
+            launch = part.launch.clone();
+            say!(
+                "host {:?}: {} processes here, {} on host {:?}; the bridge exports {} topics \
+                 and imports {}",
+                part.host,
+                part.launch.processes.len() - 1,
+                part.remote.len(),
+                part.peer,
+                part.exports.len(),
+                part.imports.len()
+            );
+            Some(part)
+        }
+    };
     let live = live::request(&launch, cli.live.as_deref(), cli.live_rate).map_err(bad)?;
     let why_not_recorded = recording::why_not(&launch, cli.no_record);
     if let Some(req) = &live {
@@ -441,8 +478,17 @@ pub fn lib_main(cli: Cli) -> Result<Report, LaunchError> {
         run_dir: run_dir.clone(),
         echo: !cli.quiet,
     };
-    let names: Vec<String> = launch.processes.iter().map(|p| p.name.clone()).collect();
+    // a split run's launcher watches the other host's processes too (their status crosses)
+    let names: Vec<String> = launch
+        .processes
+        .iter()
+        .map(|p| p.name.clone())
+        .chain(part.iter().flat_map(|p| p.remote.iter().cloned()))
+        .collect();
     let mut monitor = Monitor::new(&opts.domain, &names, opts.echo)?;
+    if part.as_ref().is_some_and(|p| !p.ends_here) {
+        monitor.end_with_the_task();
+    }
     let result = match Supervisor::start(&started, &opts) {
         Ok(mut sup) => {
             say!(
@@ -471,6 +517,7 @@ pub fn lib_main(cli: Cli) -> Result<Report, LaunchError> {
     let wall_s = monitor.wall_s();
     let loops = monitor.loop_stats();
     let safe = monitor.safe_processes();
+    let last_phase = monitor.progress().phase.as_ref().map(|(_, n)| n.clone());
     // the launcher leaves the domain before its clean-up and report
     drop(monitor);
     if let Err(e) = handarm_runtime::clean_domain(&opts.domain) {
@@ -485,6 +532,14 @@ pub fn lib_main(cli: Cli) -> Result<Report, LaunchError> {
                 Some((process, status)) => LaunchError::ChildDied { process, status },
                 None => LaunchError::EndedWithFailure { process, status },
             })
+        }
+        // a bridge that lost its peer is a process that died, not a failed task
+        Err(LaunchError::EndedWithFailure { process, status })
+            if part
+                .as_ref()
+                .is_some_and(|p| process == hosts::bridge_name(&p.host)) =>
+        {
+            Err(LaunchError::ChildDied { process, status })
         }
         other => other,
     };
@@ -502,7 +557,10 @@ pub fn lib_main(cli: Cli) -> Result<Report, LaunchError> {
             (ended, format!("failed: {e}"), Some(e))
         }
     };
-    let doc = summary::collect(&run_dir, launch.run.clock.name(), &outcome, ended.as_str());
+    let mut doc = summary::collect(&run_dir, launch.run.clock.name(), &outcome, ended.as_str());
+    if let Some(p) = &part {
+        summary::add_host(&mut doc, p, last_phase.as_deref());
+    }
     summary::write(&run_dir, &doc, &loops)?;
     handarm_runtime::print_quiet(format_args!("{}", summary::render(&doc, &loops, wall_s)));
     for (name, reason) in safe {

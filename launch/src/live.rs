@@ -166,6 +166,7 @@ pub fn add_live(launch: &mut LaunchFile, req: &LiveRequest, recorded: bool) {
             ends_run: false,
             common_args: false,
             ready_file: Some(format!("{{run_dir}}/{READY_FILE}")),
+            host: None,
         },
     );
 }

@@ -76,6 +76,10 @@ pub struct Monitor {
     last_print: Instant,
     progress: Progress,
     echo: bool,
+    /// end the run when task/state says the task is done or failed (a host of a split run
+    /// without mlc-master)
+    ends_with_task: bool,
+    task_ended: bool,
 }
 
 impl std::fmt::Debug for Monitor {
@@ -128,6 +132,8 @@ impl Monitor {
             last_print: Instant::now(),
             progress: Progress::default(),
             echo,
+            ends_with_task: false,
+            task_ended: false,
         })
     }
 
@@ -171,7 +177,14 @@ impl Monitor {
             let first = *self.first_stamp.get_or_insert(stamp);
             self.progress.sim_time_s = stamp.saturating_sub(first) as f64 / 1e9;
             self.progress.phase = Some((t.phase_index, phase_name(t.phase_kind)));
+            self.task_ended = TaskPhase::try_from(t.phase_kind).is_ok_and(|p| p.is_end());
         }
+    }
+
+    /// From now on the run ends when `task/state` says the task is done or failed (a host
+    /// of a split run whose task runs on the other host).
+    pub fn end_with_the_task(&mut self) {
+        self.ends_with_task = true;
     }
 
     /// Progress as last seen.
@@ -231,6 +244,13 @@ impl RunHooks for Monitor {
             self.last_print = Instant::now();
             self.print_progress();
         }
+    }
+
+    fn run_ended(&mut self) -> Option<String> {
+        (self.ends_with_task && self.task_ended).then(|| {
+            let phase = self.progress.phase.as_ref().map(|(_, n)| n.as_str());
+            format!("task/state says the task ended ({})", phase.unwrap_or("?"))
+        })
     }
 
     fn raise_estop(&mut self, reason: &str) {

@@ -143,6 +143,7 @@ pub fn add_recorder(launch: &mut LaunchFile, launch_path: &Path) {
             ends_run: false,
             common_args: true,
             ready_file: Some(format!("{{run_dir}}/{READY_FILE}")),
+            host: None,
         },
     );
 }

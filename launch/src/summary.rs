@@ -51,6 +51,34 @@ pub fn collect(run_dir: &Path, clock: &str, outcome: &str, ended: &str) -> Value
     Value::Object(doc)
 }
 
+/// Adds what a host of a split run knows to its summary: a `host` section (the host, its
+/// peer, the topics its bridge carried, the last task phase it saw) and, for the task or the
+/// plant running on the other host, `{"on_host": ...}` in place of their sections; the
+/// result is judged again ([`verdict`]).
+pub fn add_host(doc: &mut Value, part: &crate::hosts::HostPart, last_phase: Option<&str>) {
+    for (key, here, bin) in [
+        ("task", part.task_here, "mlc-master"),
+        ("plant", part.plant_here, "plant-sim"),
+    ] {
+        if !here {
+            doc[key] = json!({
+                "on_host": part.peer,
+                "why": format!("{bin} runs on host {:?}: its summary is there", part.peer),
+            });
+        }
+    }
+    doc["host"] = json!({
+        "name": part.host,
+        "peer": part.peer,
+        "exports": part.exports,
+        "imports": part.imports,
+        "exchanged": part.exchanged,
+        "last_task_phase": last_phase,
+    });
+    let (ok, _) = verdict(doc);
+    doc["result"] = json!(if ok { "ok" } else { "failed" });
+}
+
 /// Whether `run_dir`'s task summary says the task failed (an ending process that exited
 /// non-zero after writing it failed its task; without it, it died).
 pub fn task_says_failed(run_dir: &Path) -> bool {
@@ -65,12 +93,29 @@ pub fn task_says_failed(run_dir: &Path) -> bool {
 /// with the reasons when not ok.
 pub fn verdict(summary: &Value) -> (bool, Vec<String>) {
     let mut why = Vec::new();
-    match summary["task"]["result"].as_str() {
-        Some("ok") => {}
-        Some(r) => why.push(format!("task: {r}")),
-        None => why.push("task: no result (mlc-master wrote no summary)".to_owned()),
+    // a split run: a part on the other host is judged there; the task by what this host
+    // last saw of it on task/state
+    let elsewhere = |key: &str| summary[key]["on_host"].as_str();
+    if let Some(h) = elsewhere("task") {
+        match summary["host"]["last_task_phase"].as_str() {
+            Some("done") => {}
+            p => why.push(format!(
+                "task: runs on host {h:?}, and its last task/state here said {}",
+                p.map(|p| format!("phase {p}"))
+                    .unwrap_or_else(|| "nothing".into())
+            )),
+        }
+    } else {
+        match summary["task"]["result"].as_str() {
+            Some("ok") => {}
+            Some(r) => why.push(format!("task: {r}")),
+            None => why.push("task: no result (mlc-master wrote no summary)".to_owned()),
+        }
     }
     let truth = &summary["plant"]["truth"];
+    if elsewhere("plant").is_some() {
+        return (why.is_empty(), why);
+    }
     match truth["result"].as_str() {
         Some("ok") => {}
         Some(r) => why.push(format!("truth: {r}")),

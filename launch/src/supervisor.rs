@@ -42,6 +42,11 @@ pub struct RunOptions {
 pub trait RunHooks {
     /// Called about every 10 ms while the run goes on.
     fn poll(&mut self) {}
+    /// Whether the run has ended for a reason outside the children (a host of a split run
+    /// whose task ended on the other host), in words; checked after every poll.
+    fn run_ended(&mut self) -> Option<String> {
+        None
+    }
     /// A child died unexpectedly: raise `system/estop` before anything else is stopped.
     fn raise_estop(&mut self, _reason: &str) {}
 }
@@ -381,6 +386,11 @@ impl Supervisor {
                 });
             }
             hooks.poll();
+            if let Some(why) = hooks.run_ended() {
+                crate::say!("the run ended: {why}");
+                self.stop_all();
+                return Ok(RunOutcome::Completed);
+            }
             std::thread::sleep(POLL);
         }
     }
