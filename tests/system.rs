@@ -20,3 +20,4 @@ mod robustness;
 mod thesis_task;
 mod truth;
 mod two_host;
+mod two_host_launch;

@@ -23,9 +23,9 @@ use handarm_runtime::monotonic_ns;
 use handarm_system_tests::{Scratch, apt_get_install, bin_dir};
 
 /// Host B's CLOCK_MONOTONIC offset from host A's, s.
-const OFFSET_S: u64 = 1000;
+pub(crate) const OFFSET_S: u64 = 1000;
 /// The hosts' addresses on their veth pair.
-const ADDR: [&str; 2] = ["10.77.0.1", "10.77.0.2"];
+pub(crate) const ADDR: [&str; 2] = ["10.77.0.1", "10.77.0.2"];
 /// How long a host's namespaces may take to come up.
 const UP_TIMEOUT: Duration = Duration::from_secs(10);
 
@@ -110,17 +110,17 @@ fn child_of(ppid: u32, what: &str) -> u32 {
     }
 }
 
-fn kill(pid: u32, signal: i32) {
+pub(crate) fn kill(pid: u32, signal: i32) {
     // SAFETY: a signal to a process this test started, by pid.
     unsafe { libc::kill(pid as i32, signal) };
 }
 
 /// One simulated host: the `unshare` process and the first process in its namespaces.
-struct SimHost {
+pub(crate) struct SimHost {
     name: &'static str,
     unshare: Option<Child>,
     /// the namespaces' first process, as seen from outside
-    init: u32,
+    pub(crate) init: u32,
 }
 
 impl SimHost {
@@ -172,7 +172,7 @@ impl SimHost {
     }
 
     /// `nsenter` into every namespace of the host.
-    fn nsenter(&self) -> Command {
+    pub(crate) fn nsenter(&self) -> Command {
         let mut c = Command::new("nsenter");
         c.args(["-t", &self.init.to_string(), "-m", "-n", "-T", "-p", "--"]);
         c
@@ -194,7 +194,13 @@ impl SimHost {
     }
 
     /// Starts `program args` in the host, stdout and stderr into `<dir>/<tag>.out|.err`.
-    fn spawn(&self, dir: &Path, tag: &str, program: &Path, args: &[&str]) -> HostProcess {
+    pub(crate) fn spawn(
+        &self,
+        dir: &Path,
+        tag: &str,
+        program: &Path,
+        args: &[&str],
+    ) -> HostProcess {
         let out = dir.join(format!("{tag}.out"));
         let err = dir.join(format!("{tag}.err"));
         let nsenter = self
@@ -230,7 +236,7 @@ impl Drop for SimHost {
 
 /// A process started in a simulated host through `nsenter` (which waits for it and exits
 /// with its status, but forwards no signal: signals go to the process itself).
-struct HostProcess {
+pub(crate) struct HostProcess {
     tag: String,
     nsenter: Option<Child>,
     /// the process, as seen from outside
@@ -240,21 +246,21 @@ struct HostProcess {
 }
 
 impl HostProcess {
-    fn stdout(&self) -> String {
+    pub(crate) fn stdout(&self) -> String {
         std::fs::read_to_string(&self.out).unwrap_or_default()
     }
 
-    fn stderr(&self) -> String {
+    pub(crate) fn stderr(&self) -> String {
         std::fs::read_to_string(&self.err).unwrap_or_default()
     }
 
-    fn running(&mut self) -> bool {
+    pub(crate) fn running(&mut self) -> bool {
         self.nsenter
             .as_mut()
             .is_some_and(|c| c.try_wait().unwrap().is_none())
     }
 
-    fn wait(&mut self, timeout: Duration) -> ExitStatus {
+    pub(crate) fn wait(&mut self, timeout: Duration) -> ExitStatus {
         let c = self.nsenter.as_mut().expect("running");
         let t0 = Instant::now();
         loop {
@@ -273,13 +279,13 @@ impl HostProcess {
     }
 
     /// SIGTERM, then its exit status.
-    fn stop(&mut self, timeout: Duration) -> ExitStatus {
+    pub(crate) fn stop(&mut self, timeout: Duration) -> ExitStatus {
         kill(self.pid, libc::SIGTERM);
         self.wait(timeout)
     }
 
     /// Waits until its stdout or stderr holds `text`; panics naming it after `timeout`.
-    fn wait_for(&mut self, text: &str, timeout: Duration) {
+    pub(crate) fn wait_for(&mut self, text: &str, timeout: Duration) {
         let t0 = Instant::now();
         while !(self.stdout().contains(text) || self.stderr().contains(text)) {
             assert!(
@@ -305,13 +311,13 @@ impl Drop for HostProcess {
 }
 
 /// Two hosts joined by a veth pair: A at [`ADDR`]`[0]`, B (clock +[`OFFSET_S`]) at `[1]`.
-struct TwoHosts {
-    a: SimHost,
-    b: SimHost,
+pub(crate) struct TwoHosts {
+    pub(crate) a: SimHost,
+    pub(crate) b: SimHost,
 }
 
 impl TwoHosts {
-    fn new(dir: &Path) -> Self {
+    pub(crate) fn new(dir: &Path) -> Self {
         require_namespaces();
         let a = SimHost::new("a", 0, dir);
         let b = SimHost::new("b", OFFSET_S, dir);
@@ -343,7 +349,7 @@ impl TwoHosts {
     }
 
     /// The pids of both hosts' first processes.
-    fn inits(&self) -> [u32; 2] {
+    pub(crate) fn inits(&self) -> [u32; 2] {
         [self.a.init, self.b.init]
     }
 }
@@ -361,7 +367,7 @@ fn samples(text: &str) -> Vec<[u64; 4]> {
 }
 
 /// p50, p99, max of `v`, us.
-fn percentiles(mut v: Vec<u64>) -> (f64, f64, f64) {
+pub(crate) fn percentiles(mut v: Vec<u64>) -> (f64, f64, f64) {
     v.sort_unstable();
     let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize] as f64 / 1e3;
     (at(0.5), at(0.99), at(1.0))

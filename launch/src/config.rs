@@ -68,11 +68,13 @@ pub fn flag_value<'a>(args: &'a [String], flag: &str) -> Option<(usize, &'a str)
     })
 }
 
-/// Whether `p` is the lockstep clock master (its binary is `plant-sim`).
+/// Whether `p` is its host's lockstep clock master: plant-sim, or on a host of a split run
+/// without it, the bridge that relays the other host's ticks (given `--expect`).
 pub fn is_master(p: &ProcessSpec) -> bool {
-    Path::new(&p.bin)
-        .file_name()
-        .is_some_and(|n| n == "plant-sim")
+    let bin = Path::new(&p.bin).file_name();
+    bin.is_some_and(|n| n == "plant-sim")
+        || (bin.is_some_and(|n| n == crate::hosts::BRIDGE_BIN)
+            && flag_value(&p.args, "--expect").is_some())
 }
 
 /// Clock mode of a whole run (docs/DESIGN.md "Two clock modes").

@@ -101,6 +101,8 @@ struct Running {
 /// The started process set.
 pub struct Supervisor {
     children: Vec<Running>,
+    /// where each child's `<name>.log` is
+    log_dir: PathBuf,
     grace: Duration,
     timeout: Duration,
 }
@@ -214,6 +216,14 @@ pub fn command(
     cmd
 }
 
+/// The last non-empty line of a child's log file (at most its last 300 characters).
+fn last_log_line(path: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let line = text.lines().rev().map(str::trim).find(|l| !l.is_empty())?;
+    let skip = line.chars().count().saturating_sub(300);
+    Some(line.chars().skip(skip).collect())
+}
+
 /// A duration of a launch file (checked finite and bounded at load) as a [`Duration`].
 fn secs(s: f64) -> Duration {
     Duration::try_from_secs_f64(s).unwrap_or(Duration::MAX)
@@ -230,6 +240,7 @@ impl Supervisor {
         })?;
         let mut sup = Supervisor {
             children: Vec::new(),
+            log_dir: opts.run_dir.clone(),
             grace: secs(launch.run.stop_grace_s),
             timeout: secs(launch.run.timeout_s),
         };
@@ -364,9 +375,13 @@ impl Supervisor {
                     return Ok(RunOutcome::Completed);
                 }
                 let (name, ends_run) = (c.name.clone(), c.ends_run);
-                let status = describe_status(st);
+                let mut status = describe_status(st);
                 hooks.raise_estop(&format!("{name} exited ({status})"));
                 self.stop_all();
+                // its own last words say why (a bridge names its lost peer, a node its error)
+                if let Some(line) = last_log_line(&self.log_dir.join(format!("{name}.log"))) {
+                    status = format!("{status}; its last log line: {line}");
+                }
                 return Err(if ends_run {
                     LaunchError::EndedWithFailure {
                         process: name,

@@ -27,7 +27,10 @@ use std::collections::BTreeSet;
 
 use handarm_msgs::paths;
 
-use crate::config::{ClockMode, HostSpec, LaunchFile, ProcessSpec, valid_domain_char};
+use crate::config::{
+    ClockMode, DEFAULT_TICK_RATE, HostSpec, LaunchFile, ProcessSpec, flag_value, is_master,
+    valid_domain_char,
+};
 
 pub mod roles;
 
@@ -62,12 +65,12 @@ pub fn check(launch: &LaunchFile) -> Result<(), String> {
             launch.hosts.len()
         ));
     }
-    if launch.run.clock != ClockMode::Realtime {
-        return Err(format!(
-            "run.clock = {:?} with [[host]] sections: a run split across hosts is real time \
-             only (the lockstep tick barrier does not cross hosts)",
-            launch.run.clock.name()
-        ));
+    if launch.run.clock == ClockMode::Fused {
+        return Err(
+            "run.clock = \"fused\" with [[host]] sections: one process cannot run on two \
+             hosts (use \"lockstep\" or \"realtime\")"
+                .into(),
+        );
     }
     let mut names = BTreeSet::new();
     for (i, h) in launch.hosts.iter().enumerate() {
@@ -125,6 +128,16 @@ pub fn check(launch: &LaunchFile) -> Result<(), String> {
             .any(|p| p.host.as_deref() == Some(&h.name))
         {
             return Err(format!("host {:?} runs no process", h.name));
+        }
+    }
+    if launch.run.clock == ClockMode::Lockstep {
+        let masters: Vec<&ProcessSpec> = launch.processes.iter().filter(|p| is_master(p)).collect();
+        if masters.len() != 1 {
+            return Err(format!(
+                "a lockstep run split across hosts has one clock master (plant-sim), on one \
+                 host; this one has {}",
+                masters.len()
+            ));
         }
     }
     Ok(())
@@ -239,9 +252,12 @@ pub fn split(launch: &LaunchFile, host: &str) -> Result<HostPart, String> {
         .cloned()
         .collect();
     let exchanged = vec![paths::SYSTEM_ESTOP.to_owned()];
-    let bridge = bridge_spec(launch, me, &exports, &imports, &exchanged);
-    let mut processes = vec![bridge];
-    processes.extend(mine.into_iter().cloned());
+    let mut bridge = bridge_spec(launch, me, &exports, &imports, &exchanged);
+    let mut processes: Vec<ProcessSpec> = mine.into_iter().cloned().collect();
+    if launch.run.clock == ClockMode::Lockstep {
+        lockstep_roles(launch, &mut bridge, &mut processes);
+    }
+    processes.insert(0, bridge);
     Ok(HostPart {
         host: host.to_owned(),
         peer: peer.name.clone(),
@@ -258,6 +274,50 @@ pub fn split(launch: &LaunchFile, host: &str) -> Result<HostPart, String> {
         task_here,
         plant_here,
     })
+}
+
+/// A lockstep part: the bridge runs at the tick rate (a participant due every tick on the
+/// master's host, the master of the board on the other, waiting for that host's
+/// participants), and the master waits for the bridge among its participants.
+fn lockstep_roles(launch: &LaunchFile, bridge: &mut ProcessSpec, processes: &mut [ProcessSpec]) {
+    let tick = launch
+        .processes
+        .iter()
+        .find(|p| is_master(p))
+        .and_then(|m| flag_value(&m.args, "--tick-rate"))
+        .and_then(|(_, v)| v.parse::<f64>().ok())
+        .unwrap_or(DEFAULT_TICK_RATE);
+    bridge.rate_hz = tick;
+    bridge
+        .args
+        .extend(["--tick-rate".to_owned(), tick.to_string()]);
+    let participants = |except: &str, procs: &[ProcessSpec]| -> Vec<String> {
+        procs
+            .iter()
+            .filter(|p| p.common_args && p.name != except && !is_master(p))
+            .map(|p| p.name.clone())
+            .collect()
+    };
+    match processes.iter().position(is_master) {
+        Some(m) => {
+            let mut expect = participants(&processes[m].name, processes);
+            expect.push(bridge.name.clone());
+            let master = &mut processes[m];
+            if flag_value(&master.args, "--expect").is_none()
+                && flag_value(&master.args, "--participants").is_none()
+            {
+                master
+                    .args
+                    .extend(["--expect".to_owned(), expect.join(",")]);
+            }
+        }
+        None => {
+            let expect = participants(&bridge.name, processes);
+            bridge
+                .args
+                .extend(["--expect".to_owned(), expect.join(",")]);
+        }
+    }
 }
 
 /// The bridge process of host `me`.
@@ -315,8 +375,57 @@ mod tests {
     use std::path::{Path, PathBuf};
 
     fn shipped() -> LaunchFile {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("two-host.toml");
-        LaunchFile::load(&p).unwrap()
+        load("two-host.toml")
+    }
+
+    fn load(name: &str) -> LaunchFile {
+        LaunchFile::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(name)).unwrap()
+    }
+
+    fn value<'a>(p: &'a ProcessSpec, flag: &str) -> Vec<&'a str> {
+        flag_value(&p.args, flag)
+            .map(|(_, v)| v.split(',').collect())
+            .unwrap_or_default()
+    }
+
+    #[test]
+    fn in_lockstep_the_bridges_carry_the_tick_the_relay_waits_for_its_hosts_participants() {
+        let launch = load("two-host-lockstep.toml");
+        let arm = split(&launch, "arm").unwrap();
+        let hand = split(&launch, "hand").unwrap();
+        let (ba, bh) = (&arm.launch.processes[0], &hand.launch.processes[0]);
+        for b in [ba, bh] {
+            assert_eq!(b.rate_hz, 1000.0);
+            assert_eq!(value(b, "--tick-rate"), ["1000"]);
+        }
+        // host arm: plant-sim is the master and waits for its host's participants and the
+        // bridge standing in for the other host's
+        let plant = arm
+            .launch
+            .processes
+            .iter()
+            .find(|p| p.name == "plant-sim")
+            .unwrap();
+        assert_eq!(
+            value(plant, "--expect"),
+            ["llc-arm", "mlc-master", "bridge-arm"]
+        );
+        assert!(!is_master(ba) && value(ba, "--expect").is_empty());
+        // host hand: the bridge is the board's master, for the eight finger controllers
+        assert!(is_master(bh));
+        let mut want: Vec<String> = (0..4)
+            .flat_map(|i| [format!("vllc-finger-{i}"), format!("llc-finger-{i}")])
+            .collect();
+        want.sort();
+        let mut got: Vec<String> = value(bh, "--expect")
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        got.sort();
+        assert_eq!(got, want);
+        // each part passes the launch file's rate rules against its own master
+        arm.launch.check_rates(Path::new("arm")).unwrap();
+        hand.launch.check_rates(Path::new("hand")).unwrap();
     }
 
     fn with(edit: impl Fn(&str) -> String) -> Result<LaunchFile, crate::LaunchError> {
@@ -391,8 +500,8 @@ mod tests {
         assert!(e.contains("has no host"), "{e}");
         let e = err(&|t| t.replacen("tcp/10.77.0.2:7447", "udp/10.77.0.2:7447", 1));
         assert!(e.contains("address = \"udp/10.77.0.2:7447\""), "{e}");
-        let e = err(&|t| t.replace("clock = \"realtime\"", "clock = \"lockstep\""));
-        assert!(e.contains("real time only"), "{e}");
+        let e = err(&|t| t.replace("clock = \"realtime\"", "clock = \"fused\""));
+        assert!(e.contains("one process cannot run on two hosts"), "{e}");
         let e = err(&|t| t.replacen("name = \"hand\"", "name = \"arm\"", 1));
         assert!(e.contains("duplicate host name"), "{e}");
         let launch = shipped();

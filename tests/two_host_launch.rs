@@ -1,0 +1,302 @@
+//! The thesis task split across two simulated hosts (docs/DESIGN.md "Across hosts"): the
+//! MLC, the arm's LLC and plant-sim on host A ("arm"), the four fingers' LLCs and VLLCs on
+//! host B ("hand", its CLOCK_MONOTONIC 1000 s ahead), one launcher per host
+//! (`handarm-launch launch/two-host.toml --host NAME`), Zenoh over the hosts' veth pair.
+//! The hosts are those of [`super::two_host`].
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use handarm_system_tests::{Scratch, bin_dir, root};
+use serde_json::Value;
+
+use super::two_host::{HostProcess, SimHost, TwoHosts};
+
+/// The shipped split launch file.
+const LAUNCH_FILE: &str = "launch/two-host.toml";
+/// How long one host's part of the real-time task may take.
+const RUN_TIMEOUT: Duration = Duration::from_secs(240);
+
+/// llc-finger's freshness bound on `finger/<i>/tip_ref` in the loaded real-time config,
+/// plus scheduling slack on a shared machine (the time is the SAFE latch's log line's).
+const SAFE_WITHIN: Duration = Duration::from_millis(100 + 200);
+
+/// One host's launcher, started in `host` with its part of [`LAUNCH_FILE`].
+fn launch(s: &Scratch, host: &SimHost, name: &str, extra: &[&str]) -> HostProcess {
+    let run_dir = s.dir.join(name);
+    let file = root().join(LAUNCH_FILE);
+    let mut args = vec![
+        file.to_str().unwrap(),
+        "--host",
+        name,
+        "--domain",
+        s.domain.as_str(),
+        "--run-dir",
+        run_dir.to_str().unwrap(),
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    host.spawn(
+        &s.dir,
+        &format!("launch-{name}"),
+        &bin_dir().join("handarm-launch"),
+        &args,
+    )
+}
+
+fn json(path: &Path) -> Value {
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Runs `script` with `sh -c` in every namespace of `host`; its stdout.
+fn in_host(host: &SimHost, script: &str) -> String {
+    let out = host
+        .nsenter()
+        .args(["sh", "-c", script])
+        .output()
+        .expect("run nsenter sh");
+    assert!(
+        out.status.success(),
+        "in host: {script}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Fails naming what a host left: a process besides its first one, a file in its
+/// `/dev/shm` or `/tmp/iceoryx2`.
+fn assert_host_left_nothing(host: &SimHost, name: &str) {
+    let procs = in_host(
+        host,
+        "for p in /proc/[0-9]*; do [ \"${p#/proc/}\" = \"$$\" ] || cat $p/comm 2>/dev/null; done",
+    );
+    let left: Vec<&str> = procs
+        .lines()
+        .filter(|c| !matches!(*c, "sleep" | "sh" | "cat"))
+        .collect();
+    assert!(left.is_empty(), "host {name}: processes left: {left:?}");
+    let files = in_host(host, "find /dev/shm /tmp/iceoryx2 -type f");
+    assert!(files.trim().is_empty(), "host {name}: files left:\n{files}");
+}
+
+/// Unix time of a log line's RFC 3339 timestamp (`2026-12-25T12:34:56.123456Z ...`), ns.
+fn log_time_ns(line: &str) -> Option<u64> {
+    let ts = line.split_whitespace().next()?.strip_suffix('Z')?;
+    let (date, time) = ts.split_once('T')?;
+    let d: Vec<i64> = date
+        .split('-')
+        .map(|x| x.parse().ok())
+        .collect::<Option<_>>()?;
+    let (hms, frac) = time.split_once('.').unwrap_or((time, "0"));
+    let t: Vec<i64> = hms
+        .split(':')
+        .map(|x| x.parse().ok())
+        .collect::<Option<_>>()?;
+    let (&[y, m, day], &[hh, mm, ss]) = (&d[..], &t[..]) else {
+        return None;
+    };
+    // days from the civil date (Howard Hinnant's algorithm)
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let doy = (153 * (m + if m > 2 { -3 } else { 9 }) + 2) / 5 + day - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    let days = era * 146_097 + doe - 719_468;
+    let frac_ns: i64 = format!("{frac:0<9}")[..9].parse().ok()?;
+    let secs = days * 86_400 + hh * 3600 + mm * 60 + ss;
+    u64::try_from(secs * 1_000_000_000 + frac_ns).ok()
+}
+
+/// The first `latched SAFE` line of a process's log: its wall-clock time (ns) and the line.
+fn safe_latch(run_dir: &Path, process: &str) -> Option<(u64, String)> {
+    let text = std::fs::read_to_string(run_dir.join(format!("{process}.log"))).ok()?;
+    let line = text.lines().find(|l| l.contains("latched SAFE"))?;
+    Some((log_time_ns(line)?, line.to_owned()))
+}
+
+fn unix_now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+/// The pid (in its host's pid namespace) of `process` in a launcher's `pids` file.
+fn pid_in_host(run_dir: &Path, process: &str) -> u32 {
+    let t0 = std::time::Instant::now();
+    loop {
+        if let Ok(text) = std::fs::read_to_string(run_dir.join("pids"))
+            && let Some(pid) = text.lines().find_map(|l| {
+                let (n, p) = l.split_once(' ')?;
+                (n == process).then(|| p.parse().ok()).flatten()
+            })
+        {
+            return pid;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no pid of {process} in {}",
+            run_dir.display()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// p50 and p99 of a stats file's section, us, for the note.
+fn hop_line(stats: &Value) -> String {
+    serde_json::to_string(stats).unwrap_or_default()
+}
+
+#[test]
+fn two_host_thesis_task_in_real_time_completes_with_the_fingers_on_the_other_host() {
+    let s = Scratch::new("two-host-task");
+    let hosts = TwoHosts::new(&s.dir);
+    let t0 = std::time::Instant::now();
+    let mut arm = launch(&s, &hosts.a, "arm", &[]);
+    let mut hand = launch(&s, &hosts.b, "hand", &[]);
+    let st_arm = arm.wait(RUN_TIMEOUT);
+    let st_hand = hand.wait(Duration::from_secs(60));
+    let (arm_dir, hand_dir): (PathBuf, PathBuf) = (s.dir.join("arm"), s.dir.join("hand"));
+    assert!(
+        st_arm.success() && st_hand.success(),
+        "arm: {st_arm}\n{}\nhand: {st_hand}\n{}",
+        arm.stderr(),
+        hand.stderr()
+    );
+    // host A judges the task and the truth, as on one host
+    let sum = json(&arm_dir.join("summary.json"));
+    assert_eq!(sum["result"], "ok", "{sum:#}");
+    assert_eq!(sum["task"]["result"], "ok");
+    assert_eq!(sum["plant"]["truth"]["result"], "ok");
+    let pos = sum["plant"]["final_pos_err_m"].as_f64().unwrap();
+    let rot = sum["plant"]["final_rot_err_rad"].as_f64().unwrap();
+    assert!(pos < 5e-3, "two hosts: final position error {pos} m");
+    assert!(rot < 0.05, "two hosts: final orientation error {rot} rad");
+    for t in sum["plant"]["min_tension_t1_t4_n"].as_array().unwrap() {
+        assert!(t.as_f64().unwrap() > 0.0, "two hosts: a tendon went slack");
+    }
+    // host B saw the task end on task/state and leaves the verdicts to host A
+    let hand_sum = json(&hand_dir.join("summary.json"));
+    assert_eq!(hand_sum["result"], "ok", "{hand_sum:#}");
+    assert_eq!(hand_sum["host"]["last_task_phase"], "done");
+    assert_eq!(hand_sum["task"]["on_host"], "arm");
+    // each launcher saw every process's loop statistics, its own and the other host's
+    let loops_arm = json(&arm_dir.join("loops.json"));
+    let loops_hand = json(&hand_dir.join("loops.json"));
+    for p in [
+        "mlc-master",
+        "llc-arm",
+        "plant-sim",
+        "llc-finger-0",
+        "vllc-finger-3",
+    ] {
+        assert!(loops_arm.get(p).is_some(), "host arm has no loops of {p}");
+        assert!(loops_hand.get(p).is_some(), "host hand has no loops of {p}");
+    }
+    // no SAFE latch anywhere in a completed run
+    for (dir, procs) in [
+        (&arm_dir, vec!["mlc-master", "llc-arm"]),
+        (
+            &hand_dir,
+            vec![
+                "llc-finger-0",
+                "llc-finger-1",
+                "llc-finger-2",
+                "llc-finger-3",
+                "vllc-finger-0",
+                "vllc-finger-1",
+                "vllc-finger-2",
+                "vllc-finger-3",
+            ],
+        ),
+    ] {
+        for p in procs {
+            assert!(
+                safe_latch(dir, p).is_none(),
+                "{p} latched SAFE in a completed run: {:?}",
+                safe_latch(dir, p)
+            );
+        }
+    }
+    // both hosts recorded what they saw
+    for dir in [&arm_dir, &hand_dir] {
+        assert!(
+            dir.join("run.mcap").is_file(),
+            "no run.mcap in {}",
+            dir.display()
+        );
+    }
+    let stats_arm = json(&arm_dir.join("bridge-arm.json"));
+    let stats_hand = json(&hand_dir.join("bridge-hand.json"));
+    eprintln!(
+        "two-host thesis task: wall {:.1} s\n  bridge-arm: {}\n  bridge-hand: {}",
+        t0.elapsed().as_secs_f64(),
+        hop_line(&stats_arm),
+        hop_line(&stats_hand)
+    );
+    for (h, n) in [(&hosts.a, "arm"), (&hosts.b, "hand")] {
+        assert_host_left_nothing(h, n);
+    }
+}
+
+#[test]
+fn two_host_killing_the_bridge_latches_safe_on_both_sides_and_both_launchers_name_it() {
+    let s = Scratch::new("two-host-kill");
+    let hosts = TwoHosts::new(&s.dir);
+    let mut arm = launch(&s, &hosts.a, "arm", &["--no-record"]);
+    let mut hand = launch(&s, &hosts.b, "hand", &["--no-record"]);
+    let (arm_dir, hand_dir) = (s.dir.join("arm"), s.dir.join("hand"));
+    arm.wait_for("started ", Duration::from_secs(90));
+    hand.wait_for("started ", Duration::from_secs(90));
+    // into the task: past the controllers' start-up grace, the grasp closing
+    std::thread::sleep(Duration::from_secs(8));
+    assert!(arm.running() && hand.running(), "a launcher ended early");
+    let victim = pid_in_host(&arm_dir, "bridge-arm");
+    let killed = unix_now_ns();
+    in_host(&hosts.a, &format!("kill -KILL {victim}"));
+    let st_arm = arm.wait(Duration::from_secs(30));
+    let st_hand = hand.wait(Duration::from_secs(30));
+    let (err_arm, err_hand) = (arm.stderr(), hand.stderr());
+    assert_eq!(st_arm.code(), Some(3), "arm: {st_arm}\n{err_arm}");
+    assert_eq!(st_hand.code(), Some(3), "hand: {st_hand}\n{err_hand}");
+    assert!(
+        err_arm.contains("\"bridge-arm\" died") && err_arm.contains("SIGKILL"),
+        "host arm's launcher must name its bridge and how it died:\n{err_arm}"
+    );
+    assert!(
+        err_hand.contains("\"bridge-hand\" died") && err_hand.contains("bridge-arm"),
+        "host hand's launcher must name its bridge and the peer it lost:\n{err_hand}"
+    );
+    // downstream of the lost topics, within their freshness bound
+    let mut latches = Vec::new();
+    for i in 0..handarm_msgs::FINGERS {
+        let p = format!("llc-finger-{i}");
+        let (at, line) = safe_latch(&hand_dir, &p)
+            .unwrap_or_else(|| panic!("{p} on host hand never latched SAFE"));
+        let after = Duration::from_nanos(at.saturating_sub(killed));
+        assert!(
+            after <= SAFE_WITHIN,
+            "{p} latched SAFE {after:?} after the kill (bound {SAFE_WITHIN:?}): {line}"
+        );
+        assert!(line.contains("StaleInput"), "{p}: {line}");
+        latches.push((p, after));
+    }
+    let (at, line) = safe_latch(&arm_dir, "mlc-master").expect("mlc-master never latched SAFE");
+    let after = Duration::from_nanos(at.saturating_sub(killed));
+    assert!(
+        after <= SAFE_WITHIN,
+        "mlc-master latched SAFE {after:?} after the kill (bound {SAFE_WITHIN:?}): {line}"
+    );
+    latches.push(("mlc-master".into(), after));
+    // host arm's own loop got the launcher's estop
+    assert!(
+        safe_latch(&arm_dir, "llc-arm").is_some(),
+        "llc-arm on host arm never latched SAFE"
+    );
+    eprintln!("SAFE latches after the bridge's kill: {latches:?}");
+    for (h, n) in [(&hosts.a, "arm"), (&hosts.b, "hand")] {
+        assert_host_left_nothing(h, n);
+    }
+}
