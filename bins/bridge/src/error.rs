@@ -5,31 +5,34 @@ use handarm_runtime::RuntimeError;
 /// What can go wrong in a bridge; each names the option, the value or the topic.
 #[derive(Debug, thiserror::Error)]
 pub enum BridgeError {
-    /// `--export`/`--import` names no topic of the catalog.
+    /// `--export`/`--import`/`--exchange` names no topic of the catalog.
     #[error("--{option} {value}: not a topic of the catalog; its topics: {known}")]
     UnknownTopic {
-        /// `export` or `import`
+        /// `export`, `import` or `exchange`
         option: &'static str,
         /// the value given
         value: String,
         /// the catalog's path patterns, comma-separated
         known: String,
     },
-    /// A topic given twice, or both exported and imported.
+    /// A topic given twice, in one option or in two of them.
     #[error(
-        "--{option} {topic}: already given{also}; a topic crosses once, in one direction \
-         (a topic both exported and imported would come back to its host)"
+        "--{option} {topic}: already given{also}; a topic is named once, with --export or \
+         --import (one direction) or --exchange (both ways, never sent back to the host it \
+         came from)"
     )]
     TwiceGiven {
         /// the option of the second mention
         option: &'static str,
         /// the topic
         topic: String,
-        /// " with --export"/" with --import" when the other option had it
+        /// " with --export"/" with --import"/" with --exchange" when another option had it
         also: &'static str,
     },
     /// Neither `--export` nor `--import`.
-    #[error("nothing to carry: give --export TOPIC... and/or --import TOPIC...")]
+    #[error(
+        "nothing to carry: give --export TOPIC..., --import TOPIC... and/or --exchange TOPIC..."
+    )]
     NothingToCarry,
     /// Neither `--zenoh-listen` nor `--zenoh-connect`.
     #[error(
@@ -65,6 +68,40 @@ pub enum BridgeError {
         min: f64,
         /// the highest allowed
         max: f64,
+    },
+    /// A `--name` that cannot name a bridge's control key and status topic.
+    #[error(
+        "--name {value:?}: a bridge's name is 1..=32 characters of A-Z a-z 0-9 - _ (it is \
+         the last chunk of its Zenoh control key and its status/<name> topic)"
+    )]
+    Name {
+        /// the value given
+        value: String,
+    },
+    /// A `--stats-file` that cannot be written at exit.
+    #[error("--stats-file {path}: {why}")]
+    StatsFile {
+        /// the value given
+        path: std::path::PathBuf,
+        /// what is wrong with it
+        why: String,
+    },
+    /// The peer bridge runs under this bridge's own `--name`.
+    #[error(
+        "the peer bridge is also named {name:?}: give each host's bridge its own --name \
+         (heartbeats and byes are told apart by it)"
+    )]
+    SameName {
+        /// the name both bridges have
+        name: String,
+    },
+    /// The peer was seen, then went silent without a bye.
+    #[error("peer {peer} lost: no heartbeat for {silent_ms} ms (it left without a bye)")]
+    PeerLost {
+        /// the peer bridge's `--name`
+        peer: String,
+        /// how long nothing came from it, ms
+        silent_ms: u64,
     },
     /// The Zenoh session or one of its ports cannot be made.
     #[error("zenoh: {what}: {why}")]

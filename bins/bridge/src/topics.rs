@@ -1,5 +1,6 @@
-//! The topics a bridge carries: `--export`/`--import` values resolved against the catalog
-//! ([`handarm_msgs::catalog::TOPICS`]), and their Zenoh keys.
+//! The topics a bridge carries: `--export`/`--import`/`--exchange` values resolved against
+//! the catalog ([`handarm_msgs::catalog::TOPICS`]), their Zenoh keys, and the bridges' control
+//! keys.
 
 use handarm_msgs::catalog::{Instances, MsgType, TOPICS};
 use handarm_msgs::{FINGERS, ServiceNames};
@@ -74,11 +75,23 @@ pub fn resolve(option: &'static str, value: &str) -> Result<Crossing, BridgeErro
     })
 }
 
-/// Resolves both lists; a topic may be named once in all.
+/// The topics of a bridge, resolved.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Topics {
+    /// sent to the peer (`--export`)
+    pub exports: Vec<Crossing>,
+    /// received from the peer (`--import`)
+    pub imports: Vec<Crossing>,
+    /// both ways (`--exchange`)
+    pub exchanges: Vec<Crossing>,
+}
+
+/// Resolves the three lists; a topic may be named once in all.
 pub fn resolve_all(
     export: &[String],
     import: &[String],
-) -> Result<(Vec<Crossing>, Vec<Crossing>), BridgeError> {
+    exchange: &[String],
+) -> Result<Topics, BridgeError> {
     let mut seen: Vec<(String, &'static str)> = Vec::new();
     let mut one = |option: &'static str, list: &[String]| {
         let mut out = Vec::with_capacity(list.len());
@@ -88,10 +101,11 @@ pub fn resolve_all(
                 return Err(BridgeError::TwiceGiven {
                     option,
                     topic: c.path,
-                    also: match (*first, option) {
-                        ("export", "import") => " with --export",
-                        ("import", "export") => " with --import",
-                        _ => "",
+                    also: match *first {
+                        f if f == option => "",
+                        "export" => " with --export",
+                        "import" => " with --import",
+                        _ => " with --exchange",
                     },
                 });
             }
@@ -100,9 +114,33 @@ pub fn resolve_all(
         }
         Ok(out)
     };
-    let e = one("export", export)?;
-    let i = one("import", import)?;
-    Ok((e, i))
+    Ok(Topics {
+        exports: one("export", export)?,
+        imports: one("import", import)?,
+        exchanges: one("exchange", exchange)?,
+    })
+}
+
+/// The chunk after `handarm/<domain>/` of the bridges' control keys; `@` makes it a
+/// verbatim chunk in Zenoh, which no catalog path can be and no wildcard of a topic's
+/// subscriber matches.
+pub const CONTROL_CHUNK: &str = "@bridge";
+
+/// The control key of the bridge `name` in `names`' domain:
+/// `handarm/<domain>/@bridge/<name>` (its pings, pongs and bye, [`crate::wire::Control`]).
+pub fn control_key(names: &ServiceNames, name: &str) -> String {
+    format!("{KEY_PREFIX}/{}/{CONTROL_CHUNK}/{name}", names.domain())
+}
+
+/// The key every bridge's control frames match: `handarm/<domain>/@bridge/*`.
+pub fn control_keys(names: &ServiceNames) -> String {
+    control_key(names, "*")
+}
+
+/// The bridge name of a control key of `names`' domain.
+pub fn control_sender<'a>(names: &ServiceNames, key: &'a str) -> Option<&'a str> {
+    let prefix = format!("{KEY_PREFIX}/{}/{CONTROL_CHUNK}/", names.domain());
+    key.strip_prefix(&prefix).filter(|n| !n.contains('/'))
 }
 
 #[cfg(test)]
@@ -151,20 +189,47 @@ mod tests {
     }
 
     #[test]
-    fn a_topic_crosses_once_in_one_direction() {
+    fn a_topic_is_named_once_in_export_import_and_exchange() {
         let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
-        let e = resolve_all(&s(&["arm/joint_state"]), &s(&["/arm/joint_state"]))
+        let e = resolve_all(&s(&["arm/joint_state"]), &s(&["/arm/joint_state"]), &[])
             .unwrap_err()
             .to_string();
         assert!(
             e.contains("--import arm/joint_state: already given with --export"),
             "{e}"
         );
-        let e = resolve_all(&s(&["task/state", "task/state"]), &[])
+        let e = resolve_all(&s(&["task/state", "task/state"]), &[], &[])
             .unwrap_err()
             .to_string();
         assert!(e.contains("--export task/state: already given;"), "{e}");
-        let (ex, im) = resolve_all(&s(&["task/state"]), &s(&["sim/truth"])).unwrap();
-        assert_eq!((ex.len(), im.len()), (1, 1));
+        let e = resolve_all(&[], &s(&["system/estop"]), &s(&["system/estop"]))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("--exchange system/estop: already given with --import"),
+            "{e}"
+        );
+        let t = resolve_all(
+            &s(&["task/state"]),
+            &s(&["sim/truth"]),
+            &s(&["system/estop"]),
+        )
+        .unwrap();
+        assert_eq!(
+            (t.exports.len(), t.imports.len(), t.exchanges[0].msg),
+            (1, 1, MsgType::EStop)
+        );
+    }
+
+    #[test]
+    fn control_keys_name_their_bridge_and_no_topic() {
+        let names = ServiceNames::new("d1").unwrap();
+        let k = control_key(&names, "bridge-a");
+        assert_eq!(k, "handarm/d1/@bridge/bridge-a");
+        assert_eq!(control_sender(&names, &k), Some("bridge-a"));
+        assert_eq!(control_keys(&names), "handarm/d1/@bridge/*");
+        assert_eq!(control_sender(&names, "handarm/d1/arm/joint_state"), None);
+        assert_eq!(control_sender(&names, "handarm/d2/@bridge/x"), None);
+        assert!(resolve("export", "@bridge/x").is_err());
     }
 }
