@@ -2,14 +2,16 @@
 //! message naming the option and the value (nothing left in `/dev/shm`); against a Zenoh
 //! peer of the test's own on loopback (one host, one clock), a bridge sends every sample of
 //! its export in order as a numbered frame carrying the sample's age, publishes every
-//! imported frame in order stamped arrival less the age the frame carries, and stops with
-//! an error naming the key and both types when a frame of another type arrives. Two hosts
-//! with their own clocks are tests/two_host.rs's.
+//! imported frame in order stamped with the sender's stamp mapped through the offset its
+//! heartbeats measured (the test's peer answers them with a clock of its own, 5 s ahead),
+//! and stops with an error naming the key and both types when a frame of another type
+//! arrives. Two hosts with their own clocks are tests/two_host.rs's.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use handarm_bridge::wire::Control;
 use handarm_bridge::{KEY_PREFIX, wire};
 use handarm_msgs::catalog::{AnyMsg, MsgType};
 use handarm_msgs::{ArmJointState, PalmGoal, ServiceNames, ros2};
@@ -184,8 +186,41 @@ fn peer(endpoint: &str) -> zenoh::Session {
     zenoh::open(c).wait().unwrap()
 }
 
+/// The test peer's clock: this one plus 5 s.
+const PEER_AHEAD_NS: u64 = 5_000_000_000;
+
+/// Answers every ping of the bridge `bridge` at once, on the control key of a bridge
+/// named `test-peer`, with a clock [`PEER_AHEAD_NS`] ahead of this one.
+fn answer_pings(
+    session: &zenoh::Session,
+    names: &ServiceNames,
+    bridge: &str,
+) -> zenoh::pubsub::Subscriber<()> {
+    let reply = session.clone();
+    let key = format!("{KEY_PREFIX}/{}/@bridge/test-peer", names.domain());
+    let to = bridge.to_owned();
+    session
+        .declare_subscriber(format!("{KEY_PREFIX}/{}/@bridge/{bridge}", names.domain()))
+        .callback(move |sample| {
+            let t1 = monotonic_ns() + PEER_AHEAD_NS;
+            if let Ok(Control::Ping { t0 }) = Control::decode(&sample.payload().to_bytes()) {
+                let mut buf = Vec::new();
+                Control::Pong {
+                    t0,
+                    t1,
+                    t2: monotonic_ns() + PEER_AHEAD_NS,
+                    to: to.clone(),
+                }
+                .encode(&mut buf);
+                reply.put(key.clone(), buf).wait().unwrap();
+            }
+        })
+        .wait()
+        .unwrap()
+}
+
 #[test]
-fn a_bridge_sends_its_exports_with_their_age_and_restamps_its_imports_by_age() {
+fn a_bridge_sends_its_exports_with_their_age_and_maps_its_imports_stamps_through_the_offset() {
     const N: u64 = 200;
     const PERIOD_NS: u64 = 1_000_000;
     /// the age of the samples given to the bridge, both ways
@@ -224,7 +259,8 @@ fn a_bridge_sends_its_exports_with_their_age_and_restamps_its_imports_by_age() {
         .declare_publisher(format!("{KEY_PREFIX}/{}", names.arm_palm_goal()))
         .wait()
         .unwrap();
-    // ready: the bridge's export has a subscriber (ours) and a peer is connected
+    let _pongs = answer_pings(&session, &names, "bridge");
+    // ready: the bridge's export has a subscriber (ours) and the peer's offset is estimated
     wait_for_file(&ready, &[&bridge], Duration::from_secs(20));
 
     // export: each sample of the domain's topic is a frame, numbered, with its age
@@ -261,7 +297,12 @@ fn a_bridge_sends_its_exports_with_their_age_and_restamps_its_imports_by_age() {
         );
     }
 
-    // import: each frame is published here, stamped arrival less the age it carries
+    // import: each frame is published here, stamped with the sender's stamp mapped onto
+    // this clock: the frames say they were sent TRANSIT_NS before the put, on the peer's
+    // clock, so the stamp is the put less the transit less the age (the offset estimate
+    // within its bound, a few us on loopback), not the arrival less the age
+    const TRANSIT_NS: u64 = 3_000_000;
+    const BOUND_NS: u64 = 1_000_000;
     let mut cdr = Vec::new();
     let mut frame = Vec::new();
     let mut put_at = Vec::with_capacity(N as usize);
@@ -273,8 +314,17 @@ fn a_bridge_sends_its_exports_with_their_age_and_restamps_its_imports_by_age() {
         g.header.stamp_ns = 42; // another host's clock: not taken over
         cdr.clear();
         ros2::encode(&AnyMsg::from(g), &mut cdr).unwrap();
-        wire::encode(i, AGE_NS, MsgType::PalmGoal.type_name(), &cdr, &mut frame);
-        put_at.push(monotonic_ns());
+        let put = monotonic_ns();
+        let send = put + PEER_AHEAD_NS - TRANSIT_NS;
+        wire::encode(
+            i,
+            send,
+            AGE_NS,
+            MsgType::PalmGoal.type_name(),
+            &cdr,
+            &mut frame,
+        );
+        put_at.push(put);
         goals.put(frame.clone()).wait().unwrap();
         tap.drain(|g| seen.push((g.pose.position[0] as u64, g.header.stamp_ns, monotonic_ns())))
             .unwrap();
@@ -297,15 +347,15 @@ fn a_bridge_sends_its_exports_with_their_age_and_restamps_its_imports_by_age() {
     }
     for &(i, stamp, read) in &seen {
         let put = put_at[i as usize];
-        // one clock here: arrival - age lies between the put less the age and the read
+        let want = put - TRANSIT_NS - AGE_NS;
         assert!(
-            stamp >= put - AGE_NS && stamp <= read - AGE_NS,
-            "import {i}: stamp {stamp}, put {put}, read {read}"
+            stamp.abs_diff(want) <= BOUND_NS && stamp <= read - AGE_NS,
+            "import {i}: stamp {stamp}, put {put} less transit and age {want}, read {read}"
         );
     }
 
     // a frame of another type stops the bridge, naming the key and both types
-    wire::encode(N, 0, "handarm.Other.v9", &cdr, &mut frame);
+    wire::encode(N, 0, 0, "handarm.Other.v9", &cdr, &mut frame);
     goals.put(frame.clone()).wait().unwrap();
     let t0 = Instant::now();
     let status = loop {
@@ -331,6 +381,154 @@ fn a_bridge_sends_its_exports_with_their_age_and_restamps_its_imports_by_age() {
         "{log}"
     );
     drop((publ, tap, rt));
+    assert!(
+        domain_files(&domain).is_empty(),
+        "{:?}",
+        domain_files(&domain)
+    );
+}
+
+fn wait_exit(kid: &mut Kid, timeout: Duration) -> (std::process::ExitStatus, Duration) {
+    let t0 = Instant::now();
+    loop {
+        if let Some(st) = kid.child.as_mut().unwrap().try_wait().unwrap() {
+            kid.child = None;
+            return (st, t0.elapsed());
+        }
+        assert!(
+            t0.elapsed() < timeout,
+            "bridge still running after {timeout:?}: {}",
+            kid.log()
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[test]
+fn a_bridge_ends_with_its_peers_bye_waits_for_a_peer_never_heard_and_fails_on_a_silent_one() {
+    let dir = scratch("end");
+    let domain = unique_domain("end");
+    let names = ServiceNames::new(&domain).unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let stats = dir.0.join("stats.json");
+    let args = |name: &'static str| {
+        vec![
+            "--domain".to_owned(),
+            domain.clone(),
+            "--name".to_owned(),
+            name.to_owned(),
+            "--zenoh-listen".to_owned(),
+            endpoint.clone(),
+            "--import".to_owned(),
+            "arm/palm_goal".to_owned(),
+            "--stats-file".to_owned(),
+            stats.to_str().unwrap().to_owned(),
+        ]
+    };
+    let spawn = |name: &'static str| {
+        let a = args(name);
+        let a: Vec<&str> = a.iter().map(String::as_str).collect();
+        Kid::spawn(dir.0.join(format!("{name}.log")), &a)
+    };
+
+    // the peer's bye: exit 0, naming the peer
+    let mut bridge = spawn("bridge");
+    let session = peer(&endpoint);
+    let pongs = answer_pings(&session, &names, "bridge");
+    let t0 = Instant::now();
+    while !bridge.log().contains("peer bridge test-peer heard") {
+        assert!(t0.elapsed() < Duration::from_secs(20), "{}", bridge.log());
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // a never-heard bridge would wait; this one has heard its peer and is kept alive by it
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(
+        bridge.child.as_mut().unwrap().try_wait().unwrap().is_none(),
+        "{}",
+        bridge.log()
+    );
+    let mut bye = Vec::new();
+    Control::Bye.encode(&mut bye);
+    let key = format!("{KEY_PREFIX}/{domain}/@bridge/test-peer");
+    session.put(key.clone(), bye).wait().unwrap();
+    let (st, _) = wait_exit(&mut bridge, Duration::from_secs(10));
+    assert!(st.success(), "{st}: {}", bridge.log());
+    assert!(
+        bridge
+            .log()
+            .contains("bridge: peer test-peer ended the run"),
+        "{}",
+        bridge.log()
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert_eq!(s["ended"], "peer_ended");
+    assert_eq!(s["peer"], "test-peer");
+    assert!(
+        s["heartbeat"]["rtt_us"]["count"].as_u64().unwrap() > 5,
+        "{s}"
+    );
+    let offset = s["heartbeat"]["offset_ns"].as_i64().unwrap();
+    let bound = s["heartbeat"]["offset_bound_ns"].as_u64().unwrap();
+    assert!(
+        offset.abs_diff(PEER_AHEAD_NS as i64) <= bound + 100_000,
+        "offset {offset} ns, bound {bound} ns, true {PEER_AHEAD_NS}"
+    );
+    drop(pongs);
+    drop(session);
+
+    // a peer that goes silent without a bye: exit EXIT_PEER_LOST within the lease and a bit
+    let _ = std::fs::remove_file(&stats);
+    let mut bridge = spawn("bridge");
+    let session = peer(&endpoint);
+    let pongs = answer_pings(&session, &names, "bridge");
+    let t0 = Instant::now();
+    while !bridge.log().contains("peer bridge test-peer heard") {
+        assert!(t0.elapsed() < Duration::from_secs(20), "{}", bridge.log());
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    drop(pongs);
+    let (st, took) = wait_exit(&mut bridge, Duration::from_secs(5));
+    assert_eq!(
+        st.code(),
+        Some(handarm_bridge::EXIT_PEER_LOST as i32),
+        "{}",
+        bridge.log()
+    );
+    assert!(took < Duration::from_millis(2000), "{took:?}");
+    assert!(
+        bridge
+            .log()
+            .contains("bridge: peer test-peer lost: no heartbeat for 1"),
+        "{}",
+        bridge.log()
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert_eq!(s["ended"], "peer_lost");
+
+    // SIGTERM: the bridge's bye reaches the peer, and it exits 0
+    let mut bridge = spawn("bridge");
+    let byes = session
+        .declare_subscriber(format!("{KEY_PREFIX}/{domain}/@bridge/bridge"))
+        .wait()
+        .unwrap();
+    let pongs = answer_pings(&session, &names, "bridge");
+    let t0 = Instant::now();
+    while !bridge.log().contains("peer bridge test-peer heard") {
+        assert!(t0.elapsed() < Duration::from_secs(20), "{}", bridge.log());
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // SAFETY: a signal to the child this test started, by pid.
+    unsafe { libc::kill(bridge.child.as_ref().unwrap().id() as i32, libc::SIGTERM) };
+    let (st, _) = wait_exit(&mut bridge, Duration::from_secs(10));
+    assert!(st.success(), "{st}: {}", bridge.log());
+    let mut got_bye = false;
+    while let Ok(Some(s)) = byes.try_recv() {
+        got_bye |= Control::decode(&s.payload().to_bytes()) == Ok(Control::Bye);
+    }
+    assert!(got_bye, "no bye from the bridge: {}", bridge.log());
+    drop(pongs);
     assert!(
         domain_files(&domain).is_empty(),
         "{:?}",
