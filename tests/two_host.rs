@@ -26,6 +26,9 @@ use handarm_system_tests::{Scratch, apt_get_install, bin_dir};
 const OFFSET_S: u64 = 1000;
 /// The hosts' addresses on their veth pair.
 const ADDR: [&str; 2] = ["10.77.0.1", "10.77.0.2"];
+/// The bridge's exit code when its peer was lost (`handarm_bridge::EXIT_PEER_LOST`; the
+/// system tests start the binary and do not link its crate).
+const EXIT_PEER_LOST: i32 = 3;
 /// How long a host's namespaces may take to come up.
 const UP_TIMEOUT: Duration = Duration::from_secs(10);
 
@@ -375,52 +378,97 @@ fn clock_line(text: &str) -> u64 {
         .unwrap_or_else(|| panic!("no clock line in {text:?}"))
 }
 
-#[test]
-fn two_host_bridge_carries_a_topic_with_its_age() {
-    /// samples published, at RATE_HZ
-    const N: u64 = 2000;
-    const RATE_HZ: &str = "1000";
-    let s = Scratch::new("two-host");
-    let dir = s.dir.clone();
+/// The two bridges, ready: B listens and imports `topic`, A connects and exports it; both
+/// exchange `system/estop` and write their statistics to `<dir>/bridge-<a|b>.json`.
+fn start_bridges(
+    hosts: &TwoHosts,
+    dir: &Path,
+    domain: &str,
+    topic: &str,
+) -> (HostProcess, HostProcess) {
     let bridge = bin_dir().join("bridge");
-    let probe = PathBuf::from(env!("CARGO_BIN_EXE_two-host-probe"));
-    let hosts = TwoHosts::new(&dir);
-    let inits = hosts.inits();
     let endpoint = format!("tcp/{}:7447", ADDR[1]);
-    let topic = handarm_msgs::paths::ARM_JOINT_STATE;
-    let d = s.domain.as_str();
+    let estop = handarm_msgs::paths::SYSTEM_ESTOP;
+    let stats = |h: &str| dir.join(format!("bridge-{h}.json"));
+    let (stats_a, stats_b) = (stats("a"), stats("b"));
     let mut bridge_b = hosts.b.spawn(
-        &dir,
+        dir,
         "bridge-b",
         &bridge,
         &[
             "--domain",
-            d,
+            domain,
             "--name",
             "bridge-b",
             "--zenoh-listen",
             &endpoint,
             "--import",
             topic,
+            "--exchange",
+            estop,
+            "--stats-file",
+            stats_b.to_str().unwrap(),
         ],
     );
     let mut bridge_a = hosts.a.spawn(
-        &dir,
+        dir,
         "bridge-a",
         &bridge,
         &[
             "--domain",
-            d,
+            domain,
             "--name",
             "bridge-a",
             "--zenoh-connect",
             &endpoint,
             "--export",
             topic,
+            "--exchange",
+            estop,
+            "--stats-file",
+            stats_a.to_str().unwrap(),
         ],
     );
     bridge_a.wait_for("bridge ready", Duration::from_secs(30));
     bridge_b.wait_for("bridge ready", Duration::from_secs(30));
+    (bridge_a, bridge_b)
+}
+
+/// A bridge's `--stats-file`.
+fn bridge_stats(dir: &Path, host: &str) -> serde_json::Value {
+    let path = dir.join(format!("bridge-{host}.json"));
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("bridge {host}'s stats {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("bridge {host}'s stats: {e}: {text}"))
+}
+
+/// The `estop <seq> <stamp> <source>` lines of the probe: (seq, source).
+fn estops(text: &str) -> Vec<(u64, String)> {
+    text.lines()
+        .filter_map(|l| l.strip_prefix("estop "))
+        .map(|l| {
+            let v: Vec<&str> = l.split(' ').collect();
+            (v[0].parse().unwrap(), v[2].to_owned())
+        })
+        .collect()
+}
+
+#[test]
+fn two_host_bridge_carries_a_topic_with_its_age() {
+    /// samples published, at RATE_HZ
+    const N: u64 = 2000;
+    const RATE_HZ: &str = "1000";
+    /// what a stamp mapped through the offset estimate may be off beyond the bound the
+    /// bridge states (rounding; the namespaces' clocks do not drift apart)
+    const MARGIN_NS: u64 = 10_000;
+    let s = Scratch::new("two-host");
+    let dir = s.dir.clone();
+    let probe = PathBuf::from(env!("CARGO_BIN_EXE_two-host-probe"));
+    let hosts = TwoHosts::new(&dir);
+    let inits = hosts.inits();
+    let topic = handarm_msgs::paths::ARM_JOINT_STATE;
+    let d = s.domain.as_str();
+    let (mut bridge_a, mut bridge_b) = start_bridges(&hosts, &dir, d, topic);
     let timeout_ms = "30000";
     let n = N.to_string();
     let mut seen_b = hosts
@@ -458,25 +506,99 @@ fn two_host_bridge_carries_a_topic_with_its_age() {
         seen_b.stderr()
     );
     let (on_a, on_b) = (samples(&seen_a.stdout()), samples(&seen_b.stdout()));
-    // the bridges' own account of what they carried and lost, before judging
+
+    // an estop raised on B crosses to A once, and does not come back to B
+    let window_ms = "3000";
+    let mut estops_a = hosts
+        .a
+        .spawn(&dir, "estops-a", &probe, &["estops", d, window_ms]);
+    let mut estops_b = hosts
+        .b
+        .spawn(&dir, "estops-b", &probe, &["estops", d, window_ms]);
+    estops_a.wait_for("clock ", Duration::from_secs(10));
+    estops_b.wait_for("clock ", Duration::from_secs(10));
+    let mut raise = hosts
+        .b
+        .spawn(&dir, "estop-b", &probe, &["estop", d, "probe-b"]);
+    assert!(
+        raise.wait(Duration::from_secs(20)).success(),
+        "{}",
+        raise.stderr()
+    );
+    for w in [&mut estops_a, &mut estops_b] {
+        let st = w.wait(Duration::from_secs(20));
+        assert!(st.success(), "{}", w.stderr());
+    }
+    assert_eq!(
+        estops(&estops_b.stdout()),
+        [(0, "probe-b".to_owned())],
+        "host B: its own estop once, none sent back by the bridges ({})",
+        raise.stdout().trim()
+    );
+    assert_eq!(
+        estops(&estops_a.stdout()),
+        [(0, "probe-b".to_owned())],
+        "host A: B's estop once, published by bridge A ({})",
+        raise.stdout().trim()
+    );
+
+    // SIGTERM to bridge A: it says bye, and bridge B ends by itself, with success
     let stopped = bridge_a.stop(Duration::from_secs(10));
     assert!(
         stopped.success(),
         "bridge A: {stopped}: {}",
         bridge_a.stderr()
     );
-    let stopped = bridge_b.stop(Duration::from_secs(10));
+    let ended = bridge_b.wait(Duration::from_secs(5));
+    assert!(ended.success(), "bridge B: {ended}: {}", bridge_b.stderr());
     assert!(
-        stopped.success(),
-        "bridge B: {stopped}: {}",
+        bridge_b.stderr().contains("peer bridge-a ended the run"),
+        "{}",
         bridge_b.stderr()
     );
     let carried = |p: &HostProcess| {
         let e = p.stderr();
-        let last = e.lines().rev().find(|l| l.starts_with("bridge: "));
+        let last = e.lines().find(|l| l.starts_with("bridge: exported"));
         last.unwrap_or("(no summary)").to_owned()
     };
     eprintln!("A {}\nB {}", carried(&bridge_a), carried(&bridge_b));
+    let (stats_a, stats_b) = (bridge_stats(&dir, "a"), bridge_stats(&dir, "b"));
+    assert_eq!(
+        (&stats_a["ended"], &stats_a["peer"]),
+        (&"stopped".into(), &"bridge-b".into())
+    );
+    assert_eq!(
+        (&stats_b["ended"], &stats_b["peer"]),
+        (&"peer_ended".into(), &"bridge-a".into())
+    );
+    // each bridge's offset estimate (its peer's clock minus its own) is within the bound it
+    // states of the truth, +-OFFSET_S
+    let offset_ns = OFFSET_S * 1_000_000_000;
+    for (st, truth) in [
+        (&stats_a, offset_ns as i64),
+        (&stats_b, -(offset_ns as i64)),
+    ] {
+        let hb = &st["heartbeat"];
+        let est = hb["offset_ns"].as_i64().expect("an offset estimate");
+        let bound = hb["offset_bound_ns"].as_u64().expect("its bound");
+        assert!(
+            est.abs_diff(truth) <= bound + MARGIN_NS,
+            "{}: offset {est} ns, true {truth} ns, stated bound {bound} ns",
+            st["bridge"]
+        );
+        assert!(hb["rtt_us"]["count"].as_u64().unwrap() > 10, "{hb}");
+    }
+    // the largest bound of an estimate bridge B mapped a stamp with
+    let bound_b = stats_b["heartbeat"]["restamp_bound_max_ns"]
+        .as_u64()
+        .unwrap();
+    let import = &stats_b["imports"][0];
+    assert_eq!(import["topic"], topic);
+    assert_eq!(
+        import["before_offset"], 0,
+        "B was ready only with an estimate"
+    );
+    assert_eq!(stats_a["exports"][0]["sent"], N);
 
     // in order, none lost once the first arrived (the bridges were ready before the
     // publisher started, so the first is the first published or close to it)
@@ -488,8 +610,7 @@ fn two_host_bridge_carries_a_topic_with_its_age() {
         (first..N).collect::<Vec<_>>(),
         "host B: every sample from the first on, in order"
     );
-    let offset_ns = OFFSET_S * 1_000_000_000;
-    let (mut age_b, mut hop, mut transit) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut age_b, mut hop, mut error) = (Vec::new(), Vec::new(), Vec::new());
     for w in on_b.windows(2) {
         assert!(w[1][2] > w[0][2], "host B's stamps go forward: {w:?}");
     }
@@ -500,13 +621,15 @@ fn two_host_bridge_carries_a_topic_with_its_age() {
             "sample {i} stamped {stamp_b}, after B read it at {read_b}"
         );
         age_b.push(read_b - stamp_b);
-        // the same sample on one clock: the new stamp is the old one plus the transit
+        // the same sample on one clock: the new stamp is the old one, within the bound of
+        // the offset estimate it was mapped with
         let stamp_a_on_b = stamp_a + offset_ns;
         assert!(
-            stamp_b >= stamp_a_on_b,
-            "sample {i}: B's stamp {stamp_b} before its stamp on A {stamp_a} (+{OFFSET_S} s)"
+            stamp_b.abs_diff(stamp_a_on_b) <= bound_b + MARGIN_NS,
+            "sample {i}: B's stamp {stamp_b}, its stamp on A {stamp_a} (+{OFFSET_S} s) \
+             {stamp_a_on_b}: off by more than the bound {bound_b} ns"
         );
-        transit.push(stamp_b - stamp_a_on_b);
+        error.push(stamp_b.abs_diff(stamp_a_on_b));
         hop.push(read_b - stamp_a_on_b);
     }
     let (age50, age99, age_max) = percentiles(age_b.clone());
@@ -524,25 +647,43 @@ fn two_host_bridge_carries_a_topic_with_its_age() {
         local.len()
     );
     let (h50, h99, hmax) = percentiles(hop);
-    let (t50, t99, tmax) = percentiles(transit);
+    let (e50, e99, emax) = percentiles(error);
+    let us = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    let (rtt_a, rtt_b) = (
+        &stats_a["heartbeat"]["rtt_us"],
+        &stats_b["heartbeat"]["rtt_us"],
+    );
+    let (bridge_hop, bridge_local) = (&import["hop_us"], &stats_a["exports"][0]["local_age_us"]);
     let (l50, l99, lmax) = percentiles(local);
     eprintln!(
         "two hosts, {} samples of {topic} at {RATE_HZ} Hz (host B {OFFSET_S} s ahead):\n  \
          cross-host hop, publisher on A to observer on B: p50 {h50:.0} us, p99 {h99:.0} us, \
          max {hmax:.0} us\n  \
-         of which bridge A's send to bridge B's arrival (transit): p50 {t50:.0} us, \
-         p99 {t99:.0} us, max {tmax:.0} us\n  \
+         |B's stamp - A's stamp mapped with the true offset|: p50 {e50:.1} us, \
+         p99 {e99:.1} us, max {emax:.1} us (bound stated by bridge B: {bound_b} ns)\n  \
+         heartbeat round trip: A p50 {:.0} us, p99 {:.0} us; B p50 {:.0} us, p99 {:.0} us\n  \
+         bridge B's cross-host hop (arrival - mapped stamp): p50 {:.0} us, p99 {:.0} us, \
+         max {:.0} us; bridge A's local age at send: p50 {:.0} us, p99 {:.0} us\n  \
          local hop on A, publisher to observer: p50 {l50:.0} us, p99 {l99:.0} us, \
          max {lmax:.0} us\n  \
          age on B's clock when read (B's now - B's stamp): p50 {age50:.0} us, \
          p99 {age99:.0} us, max {age_max:.0} us",
-        on_b.len()
+        on_b.len(),
+        us(rtt_a, "p50_us"),
+        us(rtt_a, "p99_us"),
+        us(rtt_b, "p50_us"),
+        us(rtt_b, "p99_us"),
+        us(bridge_hop, "p50_us"),
+        us(bridge_hop, "p99_us"),
+        us(bridge_hop, "max_us"),
+        us(bridge_local, "p50_us"),
+        us(bridge_local, "p99_us"),
     );
 
     assert!(
-        bridge_a
-            .stderr()
-            .contains(&format!("exported {N} (0 lost by the taps)")),
+        bridge_a.stderr().contains(&format!(
+            "exported {N} (0 lost by the taps, 1 of its own not sent back)"
+        )),
         "{}",
         bridge_a.stderr()
     );
@@ -569,4 +710,43 @@ fn two_host_bridge_carries_a_topic_with_its_age() {
         "{links}"
     );
     s.assert_no_shm_leftovers();
+}
+
+#[test]
+fn two_host_a_killed_bridge_makes_its_peer_exit_naming_it() {
+    let s = Scratch::new("two-host-kill");
+    let dir = s.dir.clone();
+    let hosts = TwoHosts::new(&dir);
+    let topic = handarm_msgs::paths::ARM_JOINT_STATE;
+    let (mut bridge_a, mut bridge_b) = start_bridges(&hosts, &dir, &s.domain, topic);
+    // both have heard each other: B was ready with an offset estimate, and A's heartbeats
+    // come back
+    bridge_a.wait_for("peer bridge bridge-b heard", Duration::from_secs(10));
+    bridge_b.wait_for("peer bridge bridge-a heard", Duration::from_secs(10));
+    kill(bridge_b.pid, libc::SIGKILL);
+    let killed = Instant::now();
+    let st = bridge_a.wait(Duration::from_secs(5));
+    let took = killed.elapsed();
+    assert_eq!(
+        st.code(),
+        Some(EXIT_PEER_LOST),
+        "bridge A: {st}: {}",
+        bridge_a.stderr()
+    );
+    assert!(
+        took < Duration::from_millis(2000),
+        "bridge A took {took:?} to notice"
+    );
+    let err = bridge_a.stderr();
+    assert!(
+        err.contains("bridge: peer bridge-b lost: no heartbeat for 1"),
+        "{err}"
+    );
+    let stats = bridge_stats(&dir, "a");
+    assert_eq!(
+        (&stats["ended"], &stats["peer"]),
+        (&"peer_lost".into(), &"bridge-b".into())
+    );
+    eprintln!("bridge A noticed the SIGKILL of bridge B after {took:?}");
+    let _ = bridge_b.wait(Duration::from_secs(5));
 }

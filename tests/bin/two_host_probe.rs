@@ -10,11 +10,17 @@
 //!   `clock <now>` once the tap is open, then one line `sample <number> <q[1]> <stamp>
 //!   <read>` per sample (read = this host's CLOCK_MONOTONIC when the tap handed it over),
 //!   until the sample numbered COUNT-1 or the timeout, polling every 50 us.
+//! - `two-host-probe estop DOMAIN SOURCE`: raises `system/estop` once (cause 1, operator,
+//!   source SOURCE) 200 ms after its publisher opened, prints `delivered <subscribers>`,
+//!   and stays 1 s longer so that every subscriber takes the sample.
+//! - `two-host-probe estops DOMAIN DURATION_MS`: taps `system/estop`, prints `clock <now>`
+//!   once the tap is open, then for DURATION_MS one line `estop <seq> <stamp> <source>` per
+//!   sample.
 
 use std::io::Write;
 use std::time::{Duration, Instant};
 
-use handarm_msgs::{ArmJointState, ServiceNames};
+use handarm_msgs::{ArmJointState, EStop, FixedName, ServiceNames};
 use handarm_runtime::{Runtime, monotonic_ns, sleep_until_ns};
 
 fn arg<T: std::str::FromStr>(args: &[String], i: usize, what: &str) -> T {
@@ -27,12 +33,53 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let mode: String = arg(&args, 1, "publish|observe");
     let domain: String = arg(&args, 2, "domain");
-    let count: u64 = arg(&args, 3, "count");
-    let service = ServiceNames::new(&domain)
-        .expect("a valid domain")
-        .arm_joint_state();
+    let names = ServiceNames::new(&domain).expect("a valid domain");
+    let service = names.arm_joint_state();
     let rt = Runtime::guest(&domain, &format!("probe-{mode}")).expect("join the domain");
     let mut out = std::io::stdout().lock();
+    match mode.as_str() {
+        "estop" => {
+            let source: String = arg(&args, 3, "source");
+            let mut p = rt
+                .publisher::<EStop>(&names.system_estop())
+                .expect("a publisher");
+            std::thread::sleep(Duration::from_millis(200));
+            let e = EStop {
+                source: FixedName::new(&source),
+                cause: 1,
+                ..EStop::default()
+            };
+            let n = p.publish(monotonic_ns(), e).expect("publish");
+            writeln!(out, "delivered {n}").unwrap();
+            out.flush().unwrap();
+            std::thread::sleep(Duration::from_secs(1));
+            return;
+        }
+        "estops" => {
+            let duration = Duration::from_millis(arg(&args, 3, "duration ms"));
+            let mut tap = rt.tap::<EStop>(&names.system_estop()).expect("a tap");
+            writeln!(out, "clock {}", monotonic_ns()).unwrap();
+            out.flush().unwrap();
+            let t0 = Instant::now();
+            while t0.elapsed() < duration {
+                tap.drain(|e| {
+                    writeln!(
+                        out,
+                        "estop {} {} {}",
+                        e.header.seq,
+                        e.header.stamp_ns,
+                        e.source.as_str()
+                    )
+                    .unwrap();
+                })
+                .expect("drain");
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            return;
+        }
+        _ => {}
+    }
+    let count: u64 = arg(&args, 3, "count");
     match mode.as_str() {
         "publish" => {
             let rate: f64 = arg(&args, 4, "rate Hz");
@@ -73,6 +120,6 @@ fn main() {
                 writeln!(out, "sample {n} {orig} {stamp} {read}").unwrap();
             }
         }
-        other => panic!("two-host-probe: mode {other:?}: publish or observe"),
+        other => panic!("two-host-probe: mode {other:?}: publish, observe, estop or estops"),
     }
 }
