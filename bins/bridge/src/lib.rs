@@ -570,6 +570,7 @@ struct Peer {
 /// The bridge's ports and session.
 struct Bridge {
     name: String,
+    names: ServiceNames,
     exports: Vec<Export>,
     imports: Vec<Import>,
     arrivals: Receiver<Arrival>,
@@ -708,6 +709,7 @@ impl Bridge {
             .map_err(zenoh_err(format!("publisher on {control_key}")))?;
         Ok(Self {
             name: cli.name.clone(),
+            names: names.clone(),
             exports,
             arrivals: rx,
             imports,
@@ -763,7 +765,7 @@ impl Bridge {
             What::Control(sender) => sender,
         };
         let c = Control::decode(&a.bytes).map_err(|why| BridgeError::Frame {
-            key: format!("{KEY_PREFIX}/.../{}/{sender}", topics::CONTROL_CHUNK),
+            key: topics::control_key(&self.names, &sender),
             why,
         })?;
         if sender == self.name {
@@ -1094,8 +1096,10 @@ mod tests {
     #[test]
     fn a_bridge_knows_its_own_samples_by_their_bytes_and_each_comes_back_once() {
         let mut e = Echoes::default();
-        let mut m = handarm_msgs::EStop::default();
-        m.cause = 1;
+        let m = handarm_msgs::EStop {
+            cause: 1,
+            ..Default::default()
+        };
         let mine = |seq, stamp_ns| {
             let mut cdr = Vec::new();
             let any = MsgType::EStop
