@@ -12,7 +12,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use handarm_bridge::wire::Control;
-use handarm_bridge::{KEY_PREFIX, wire};
+use handarm_bridge::{KEY_PREFIX, LEASE_MS, wire};
 use handarm_msgs::catalog::{AnyMsg, MsgType};
 use handarm_msgs::{ArmJointState, PalmGoal, ServiceNames, ros2};
 use handarm_runtime::{Runtime, monotonic_ns, sleep_until_ns};
@@ -130,6 +130,18 @@ fn bad_input_is_refused_naming_the_option_and_the_value() {
                 "task/state",
             ],
             "--import task/state: already given with --export",
+        ),
+        (
+            &[
+                "--zenoh-listen",
+                "tcp/127.0.0.1:7447",
+                "--exchange",
+                "system/estop",
+                "--stats-file",
+                "/nonexistent-folder/stats.json",
+            ],
+            "--stats-file /nonexistent-folder/stats.json: its folder /nonexistent-folder does \
+             not exist",
         ),
     ];
     for (args, want) in cases {
@@ -431,6 +443,26 @@ fn a_bridge_ends_with_its_peers_bye_waits_for_a_peer_never_heard_and_fails_on_a_
         Kid::spawn(dir.0.join(format!("{name}.log")), &a)
     };
 
+    // a bridge that never hears a peer waits for one, past the lease
+    let lonely_stats = dir.0.join("lonely.json");
+    let lonely_endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let mut lonely = Kid::spawn(
+        dir.0.join("lonely.log"),
+        &[
+            "--domain",
+            &domain,
+            "--name",
+            "lonely",
+            "--zenoh-listen",
+            &lonely_endpoint,
+            "--import",
+            "arm/palm_goal",
+            "--stats-file",
+            lonely_stats.to_str().unwrap(),
+        ],
+    );
+    let lonely_since = Instant::now();
+
     // the peer's bye: exit 0, naming the peer
     let mut bridge = spawn("bridge");
     let session = peer(&endpoint);
@@ -476,6 +508,22 @@ fn a_bridge_ends_with_its_peers_bye_waits_for_a_peer_never_heard_and_fails_on_a_
     );
     drop(pongs);
     drop(session);
+    assert!(lonely_since.elapsed() > Duration::from_millis(2 * LEASE_MS));
+    assert!(
+        lonely.child.as_mut().unwrap().try_wait().unwrap().is_none(),
+        "{}",
+        lonely.log()
+    );
+    // SAFETY: a signal to the child this test started, by pid.
+    unsafe { libc::kill(lonely.child.as_ref().unwrap().id() as i32, libc::SIGTERM) };
+    let (st, _) = wait_exit(&mut lonely, Duration::from_secs(10));
+    assert!(st.success(), "{st}: {}", lonely.log());
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&lonely_stats).unwrap()).unwrap();
+    assert_eq!(
+        (&s["ended"], &s["peer"]),
+        (&"stopped".into(), &serde_json::Value::Null)
+    );
 
     // a peer that goes silent without a bye: exit EXIT_PEER_LOST within the lease and a bit
     let _ = std::fs::remove_file(&stats);
