@@ -112,7 +112,10 @@ pub const MAX_NAME: usize = handarm_msgs::FixedName::CAPACITY;
 #[command(
     name = "bridge",
     about = "Carries catalog topics between this host's handarm domain and a peer bridge's, \
-             over Zenoh (TCP), restamping them onto the receiving host's clock"
+             over Zenoh (TCP), restamping them onto the receiving host's clock",
+    after_help = "Exit codes: 0 stopped by SIGTERM/SIGINT (a bye sent to the peer) or by the \
+                  peer's bye; 1 an error; 2 a bad command line; 3 the peer was lost (heard, \
+                  then silent for the 1 s lease without a bye)."
 )]
 pub struct Cli {
     /// The shared handarm arguments (`--rate`: the taps' poll rate, default 5000 Hz;
@@ -1129,6 +1132,20 @@ mod tests {
         }
         assert!(!e.take(&mine(0, 0)));
         assert!(e.take(&mine(1, 1)));
+    }
+
+    #[test]
+    fn the_help_states_the_exit_codes_and_the_lease_the_bridge_uses() {
+        use clap::CommandFactory;
+        let help = Cli::command().get_after_help().unwrap().to_string();
+        assert!(
+            help.contains(&format!("{EXIT_PEER_LOST} the peer was lost")),
+            "{help}"
+        );
+        assert!(
+            help.contains(&format!("for the {} s lease", LEASE_MS / 1000)),
+            "{help}"
+        );
     }
 
     #[test]
