@@ -5,7 +5,10 @@
 //! imported frame in order stamped with the sender's stamp mapped through the offset its
 //! heartbeats measured (the test's peer answers them with a clock of its own, 5 s ahead),
 //! and stops with an error naming the key and both types when a frame of another type
-//! arrives. Two hosts with their own clocks are tests/two_host.rs's.
+//! arrives. A bridge ends with 0 at its peer's bye or at SIGTERM (sending its own bye),
+//! waits for a peer it never heard, exits EXIT_PEER_LOST when a heard peer goes silent and
+//! 1 at a control frame of another wire version. Two hosts with their own clocks are
+//! tests/two_host.rs's.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -417,7 +420,7 @@ fn wait_exit(kid: &mut Kid, timeout: Duration) -> (std::process::ExitStatus, Dur
 }
 
 #[test]
-fn a_bridge_ends_with_its_peers_bye_waits_for_a_peer_never_heard_and_fails_on_a_silent_one() {
+fn a_bridge_ends_by_its_peers_bye_waits_for_an_unheard_one_and_fails_on_a_silent_or_foreign_one() {
     let dir = scratch("end");
     let domain = unique_domain("end");
     let names = ServiceNames::new(&domain).unwrap();
@@ -577,6 +580,33 @@ fn a_bridge_ends_with_its_peers_bye_waits_for_a_peer_never_heard_and_fails_on_a_
     }
     assert!(got_bye, "no bye from the bridge: {}", bridge.log());
     drop(pongs);
+
+    // a peer of another wire version: exit 1, naming the key and both versions
+    let mut bridge = spawn("bridge");
+    let mut old = Vec::new();
+    Control::Ping { t0: 0 }.encode(&mut old);
+    old[4] = wire::WIRE_VERSION - 1;
+    let t0 = Instant::now();
+    let st = loop {
+        session.put(key.clone(), old.clone()).wait().unwrap();
+        if let Some(st) = bridge.child.as_mut().unwrap().try_wait().unwrap() {
+            bridge.child = None;
+            break st;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(20), "{}", bridge.log());
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert_eq!(st.code(), Some(1), "{}", bridge.log());
+    assert!(
+        bridge.log().contains(&format!(
+            "{key}: a frame from the peer is not a bridge frame: wire version {}, this build \
+             reads {}",
+            wire::WIRE_VERSION - 1,
+            wire::WIRE_VERSION
+        )),
+        "{}",
+        bridge.log()
+    );
     assert!(
         domain_files(&domain).is_empty(),
         "{:?}",
