@@ -587,6 +587,11 @@ fn two_host_bridge_carries_a_topic_with_its_age() {
             st["bridge"]
         );
         assert!(hb["rtt_us"]["count"].as_u64().unwrap() > 10, "{hb}");
+        eprintln!(
+            "{}: offset estimate off the true {truth} ns by {} ns, stated bound {bound} ns",
+            st["bridge"],
+            est - truth
+        );
     }
     // the largest bound of an estimate bridge B mapped a stamp with
     let bound_b = stats_b["heartbeat"]["restamp_bound_max_ns"]

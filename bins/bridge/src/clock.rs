@@ -14,7 +14,16 @@
 //! [`OFFSET_WINDOW`] samples the one with the smallest bound is kept: its `rtt / 2` plus
 //! [`DRIFT_PPM`] of the time since it was taken, since the two crystals drift apart while the
 //! sample ages (with every sample a few hundred ms old at most, the round trip dominates on
-//! a LAN). That bound is the stated error of every stamp mapped with the estimate.
+//! a LAN).
+//!
+//! The two one-way times need not be alike: a ping leaves a bridge whose Zenoh threads
+//! sleep, its answer one whose threads were just woken by the ping, so the ping's way is
+//! the slower, by the same amount at both bridges. Each bridge's estimate is then off by
+//! half that difference, in the same direction on both clocks, and each pong carries the
+//! answering bridge's own estimate: the bridge uses the mean of its own and the peer's
+//! (sign turned), in which that error cancels, with the mean of the two bounds as its bound
+//! ([`combine`]; both are true bounds, so the mean is one of the mean). That bound is the
+//! stated error of every stamp mapped with the estimate.
 
 use std::collections::VecDeque;
 
@@ -70,6 +79,49 @@ pub struct Estimate {
     pub bound_ns: u64,
     /// the round trip of the sample it comes from, ns
     pub rtt_ns: u64,
+}
+
+/// The peer's own estimate (this clock minus the peer's), as its last pong carried it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PeerEstimate {
+    /// this clock minus the peer's, ns
+    pub offset_ns: i64,
+    /// its bound when the pong was sent, ns
+    pub bound_ns: u64,
+    /// the pong's arrival on this clock, ns
+    pub at_ns: u64,
+}
+
+impl PeerEstimate {
+    /// Its bound at `now_ns`: grown by the drift since it arrived.
+    pub fn bound_at(&self, now_ns: u64) -> u64 {
+        self.bound_ns + now_ns.saturating_sub(self.at_ns) / 1_000_000 * DRIFT_PPM
+    }
+}
+
+/// The estimate in use: the mean of this bridge's own (`own`) and the peer's with its sign
+/// turned (`peer`), bound by the mean of their bounds, when both exist; else the one that
+/// does.
+pub fn combine(own: Option<Estimate>, peer: Option<PeerEstimate>, now_ns: u64) -> Option<Estimate> {
+    match (own, peer) {
+        (Some(o), Some(p)) => {
+            let sum = o.offset_ns as i128 - p.offset_ns as i128;
+            let bounds = o.bound_ns as u128 + p.bound_at(now_ns) as u128;
+            Some(Estimate {
+                offset_ns: i64::try_from(sum / 2).ok()?,
+                // rounded up: the mean of two integer offsets is off by half a ns at most
+                bound_ns: u64::try_from(bounds.div_ceil(2) + 1).ok()?,
+                rtt_ns: o.rtt_ns,
+            })
+        }
+        (Some(o), None) => Some(o),
+        (None, Some(p)) => Some(Estimate {
+            offset_ns: p.offset_ns.checked_neg()?,
+            bound_ns: p.bound_at(now_ns),
+            rtt_ns: 0,
+        }),
+        (None, None) => None,
+    }
 }
 
 /// The last [`OFFSET_WINDOW`] heartbeat samples.
@@ -183,6 +235,53 @@ mod tests {
         // an old sample's bound grows with the drift
         let s = at(0, 0, 0);
         assert_eq!(s.bound_at(10_000_000_000), 10_000 * DRIFT_PPM);
+    }
+
+    #[test]
+    fn both_bridges_estimates_combined_cancel_an_error_they_share_and_keep_a_true_bound() {
+        let off = 1_000_000_000_000i64;
+        // both pings 40 us slower than their answers: each estimate 20 us too high
+        let own = Estimate {
+            offset_ns: off + 20_000,
+            bound_ns: 50_000,
+            rtt_ns: 100_000,
+        };
+        let peer = PeerEstimate {
+            offset_ns: -off + 20_000,
+            bound_ns: 60_000,
+            at_ns: 1_000_000_000,
+        };
+        let c = combine(Some(own), Some(peer), 1_000_000_000).unwrap();
+        assert_eq!(c.offset_ns, off);
+        assert_eq!(c.bound_ns, 55_001);
+        // the peer's bound grows with the drift since its pong
+        let later = combine(Some(own), Some(peer), 1_100_000_000).unwrap();
+        assert_eq!(later.bound_ns, 60_001);
+        // whatever the two errors within their bounds, the truth is within the mean bound
+        for (eo, ep) in [
+            (50_000, -60_000),
+            (-50_000, 60_000),
+            (50_000, 60_000),
+            (0, 0),
+        ] {
+            let o = Estimate {
+                offset_ns: off + eo,
+                ..own
+            };
+            let p = PeerEstimate {
+                offset_ns: -off + ep,
+                ..peer
+            };
+            let c = combine(Some(o), Some(p), peer.at_ns).unwrap();
+            assert!(c.offset_ns.abs_diff(off) <= c.bound_ns, "{eo} {ep}: {c:?}");
+        }
+        // one alone is used alone
+        assert_eq!(combine(Some(own), None, 0), Some(own));
+        assert_eq!(
+            combine(None, Some(peer), peer.at_ns).map(|e| (e.offset_ns, e.bound_ns)),
+            Some((off - 20_000, 60_000))
+        );
+        assert_eq!(combine(None, None, 0), None);
     }
 
     #[test]

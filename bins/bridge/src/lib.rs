@@ -77,7 +77,7 @@ pub mod stats;
 pub mod topics;
 pub mod wire;
 
-pub use clock::{Estimate, HEARTBEAT_NS, OffsetFilter};
+pub use clock::{Estimate, HEARTBEAT_NS, OffsetFilter, PeerEstimate};
 pub use error::BridgeError;
 pub use stats::Histogram;
 pub use topics::{Crossing, KEY_PREFIX};
@@ -588,6 +588,8 @@ struct Bridge {
     /// other bridges heard on the domain's control keys (ignored, logged once)
     strangers: Vec<String>,
     clock: OffsetFilter,
+    /// the peer's own estimate, from its last pong
+    peer_estimate: Option<PeerEstimate>,
     pings: u64,
     rtt: Histogram,
     /// the largest bound of an estimate a stamp was mapped with
@@ -725,6 +727,7 @@ impl Bridge {
             peer: None,
             strangers: Vec::new(),
             clock: OffsetFilter::default(),
+            peer_estimate: None,
             pings: 0,
             rtt: Histogram::default(),
             bound_max: 0,
@@ -751,6 +754,12 @@ impl Bridge {
             .map_err(zenoh_err(format!("put on {}", self.control_key)))
     }
 
+    /// The offset estimate in use at `now_ns`: this bridge's and the peer's combined
+    /// ([`clock::combine`]).
+    fn estimate(&self, now_ns: u64) -> Option<Estimate> {
+        clock::combine(self.clock.estimate(now_ns), self.peer_estimate, now_ns)
+    }
+
     /// Sends a heartbeat.
     fn ping(&mut self) -> Result<(), BridgeError> {
         self.pings += 1;
@@ -761,7 +770,7 @@ impl Bridge {
     fn handle(&mut self, a: Arrival) -> Result<Option<End>, BridgeError> {
         let sender = match a.what {
             What::Data(i) => {
-                let estimate = self.clock.estimate(a.at_ns);
+                let estimate = self.estimate(a.at_ns);
                 self.imports[i].publish(a.at_ns, &a.bytes, estimate, &mut self.bound_max)?;
                 return Ok(None);
             }
@@ -799,18 +808,34 @@ impl Bridge {
         match c {
             Control::Ping { t0 } => {
                 let t1 = a.at_ns;
+                // its own estimate only: the peer combines it with its own
+                let estimate = self.clock.estimate(t1).map(|e| (e.offset_ns, e.bound_ns));
                 let t2 = monotonic_ns();
                 self.put_control(&Control::Pong {
                     t0,
                     t1,
                     t2,
+                    estimate,
                     to: sender,
                 })?;
             }
-            Control::Pong { t0, t1, t2, to } if to == self.name => {
+            Control::Pong {
+                t0,
+                t1,
+                t2,
+                estimate,
+                to,
+            } if to == self.name => {
                 if let Some(s) = clock::Sample::new(t0, t1, t2, a.at_ns) {
                     self.rtt.record(s.rtt_ns);
                     self.clock.add(s);
+                }
+                if let Some((offset_ns, bound_ns)) = estimate {
+                    self.peer_estimate = Some(PeerEstimate {
+                        offset_ns,
+                        bound_ns,
+                        at_ns: a.at_ns,
+                    });
                 }
             }
             Control::Pong { .. } => {}
@@ -950,7 +975,10 @@ impl Bridge {
 
     /// The `--stats-file` document.
     fn stats(&self, ended: &str) -> serde_json::Value {
-        let estimate = self.clock.estimate(monotonic_ns());
+        let now = monotonic_ns();
+        let estimate = self.estimate(now);
+        let own = self.clock.estimate(now);
+        let peer = self.peer_estimate;
         let exchanged = |path: &str| {
             self.exports
                 .iter()
@@ -966,6 +994,10 @@ impl Bridge {
                 "rtt_us": self.rtt.json_us(),
                 "offset_ns": estimate.map(|e| e.offset_ns),
                 "offset_bound_ns": estimate.map(|e| e.bound_ns),
+                "own_offset_ns": own.map(|e| e.offset_ns),
+                "own_offset_bound_ns": own.map(|e| e.bound_ns),
+                "peer_offset_ns": peer.map(|e| e.offset_ns),
+                "peer_offset_bound_ns": peer.map(|e| e.bound_at(now)),
                 "restamp_bound_max_ns": self.bound_max,
             },
             "exports": self.exports.iter().map(|e| json!({

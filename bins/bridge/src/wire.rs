@@ -17,9 +17,11 @@
 //! ```text
 //! magic "hdmc"  wire version u8 (= WIRE_VERSION)  kind u8
 //! kind 1 ping: t0 u64 LE                          the pinger's send time
-//! kind 2 pong: t0, t1, t2 u64 LE, then the pinger's name (length u8, bytes)
-//!              t0 as the ping carried it, t1 the ping's arrival and t2 the reply's send
-//!              time on the answering bridge's clock
+//! kind 2 pong: t0, t1, t2 u64 LE, has-estimate u8, offset i64 LE, bound u64 LE, then
+//!              the pinger's name (length u8, bytes): t0 as the ping carried it, t1 the
+//!              ping's arrival and t2 the reply's send time on the answering bridge's
+//!              clock; the answering bridge's own offset estimate (the pinger's clock minus
+//!              its own) and its bound, if it has one (else has-estimate 0 and zeros)
 //! kind 3 bye:  nothing more                        the bridge is leaving (SIGTERM/SIGINT)
 //! ```
 //!
@@ -154,6 +156,9 @@ pub enum Control {
         t1: u64,
         /// the reply's send time, on the answering bridge's clock
         t2: u64,
+        /// the answering bridge's own estimate of the pinger's clock minus its own, and its
+        /// bound, ns (from its own heartbeats only)
+        estimate: Option<(i64, u64)>,
         /// the pinger's `--name`
         to: String,
     },
@@ -174,12 +179,25 @@ impl Control {
                 out.push(1);
                 out.extend_from_slice(&t0.to_le_bytes());
             }
-            Control::Pong { t0, t1, t2, to } => {
+            Control::Pong {
+                t0,
+                t1,
+                t2,
+                estimate,
+                to,
+            } => {
                 debug_assert!(to.len() <= u8::MAX as usize);
                 out.push(2);
                 for t in [t0, t1, t2] {
                     out.extend_from_slice(&t.to_le_bytes());
                 }
+                let (has, (offset, bound)) = match estimate {
+                    Some(e) => (1, *e),
+                    None => (0, (0, 0)),
+                };
+                out.push(has);
+                out.extend_from_slice(&offset.to_le_bytes());
+                out.extend_from_slice(&bound.to_le_bytes());
                 out.push(to.len() as u8);
                 out.extend_from_slice(to.as_bytes());
             }
@@ -209,12 +227,18 @@ impl Control {
                 })
             }
             2 => {
-                need(24, "pong")?;
-                let (to, _) = string(&body[24..], "pong's name")?;
+                need(41, "pong")?;
+                let estimate = match body[24] {
+                    0 => None,
+                    1 => Some((u64_at(body, 25) as i64, u64_at(body, 33))),
+                    f => return Err(format!("a pong's has-estimate {f}, not 0 or 1")),
+                };
+                let (to, _) = string(&body[41..], "pong's name")?;
                 Ok(Control::Pong {
                     t0: u64_at(body, 0),
                     t1: u64_at(body, 8),
                     t2: u64_at(body, 16),
+                    estimate,
                     to: to.to_owned(),
                 })
             }
@@ -289,7 +313,15 @@ mod tests {
                 t0: 1,
                 t1: u64::MAX,
                 t2: 3,
+                estimate: None,
                 to: "bridge-a".into(),
+            },
+            Control::Pong {
+                t0: 1,
+                t1: 2,
+                t2: 3,
+                estimate: Some((-1_000_000_000_000, 40_000)),
+                to: "b".into(),
             },
             Control::Bye,
         ] {

@@ -224,6 +224,7 @@ fn answer_pings(
                     t0,
                     t1,
                     t2: monotonic_ns() + PEER_AHEAD_NS,
+                    estimate: None,
                     to: to.clone(),
                 }
                 .encode(&mut buf);
