@@ -37,9 +37,9 @@
 //! monotonic clocks share no origin. The heartbeats estimate the peer's clock offset with an
 //! error bound (half the round trip of the best recent sample, both bridges' combined,
 //! [`clock`]); the sending bridge puts into each frame its send time and the sample's age
-//! (`send - stamp`, both on its clock), and the receiving bridge rewrites the stamp to the sender's stamp mapped onto
-//! its own clock, `send - offset - age` ([`clock::restamp`]), never later than the arrival
-//! less the age, never at or before the topic's previous stamp. Before the first estimate
+//! (`send - stamp`, both on its clock), and the receiving bridge rewrites the stamp to the
+//! sender's stamp mapped onto its own clock, `send - offset - age` ([`clock::restamp`]),
+//! never later than the arrival less the age, never at or before the topic's previous stamp. Before the first estimate
 //! the transit is unknown and the stamp is `arrival - age`. Every stamp a process reads is
 //! on its own host's clock, and no freshness watchdog ([`handarm_runtime::Input`]) compares
 //! two hosts' clocks.
