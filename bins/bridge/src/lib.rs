@@ -41,8 +41,8 @@
 //! sender's stamp mapped onto its own clock, `send - offset - age` ([`clock::restamp`]),
 //! never later than the arrival less the age, never at or before the topic's previous stamp.
 //! Before the first estimate the transit is unknown and the stamp is `arrival - age`. Every
-//! stamp a process reads is on its own host's clock, and no freshness watchdog ([`handarm_runtime::Input`]) compares
-//! two hosts' clocks.
+//! stamp a process reads is on its own host's clock, and no freshness watchdog
+//! ([`handarm_runtime::Input`]) compares two hosts' clocks.
 //!
 //! The loop: taps are drained every poll period (`--rate`, default [`POLL_HZ`]) on absolute
 //! deadlines; between two polls the bridge waits on the arrivals, so an import is published
