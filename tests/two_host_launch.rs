@@ -12,8 +12,9 @@ use serde_json::Value;
 
 use super::two_host::{HostProcess, SimHost, TwoHosts};
 
-/// The shipped split launch file.
+/// The shipped split launch files: real time, lockstep.
 const LAUNCH_FILE: &str = "launch/two-host.toml";
+const LOCKSTEP_FILE: &str = "launch/two-host-lockstep.toml";
 /// How long one host's part of the real-time task may take.
 const RUN_TIMEOUT: Duration = Duration::from_secs(240);
 
@@ -23,8 +24,13 @@ const SAFE_WITHIN: Duration = Duration::from_millis(100 + 200);
 
 /// One host's launcher, started in `host` with its part of [`LAUNCH_FILE`].
 fn launch(s: &Scratch, host: &SimHost, name: &str, extra: &[&str]) -> HostProcess {
+    launch_file(s, host, name, LAUNCH_FILE, extra)
+}
+
+/// One host's launcher, started in `host` with its part of `file`.
+fn launch_file(s: &Scratch, host: &SimHost, name: &str, file: &str, extra: &[&str]) -> HostProcess {
     let run_dir = s.dir.join(name);
-    let file = root().join(LAUNCH_FILE);
+    let file = root().join(file);
     let mut args = vec![
         file.to_str().unwrap(),
         "--host",
@@ -144,9 +150,40 @@ fn pid_in_host(run_dir: &Path, process: &str) -> u32 {
     }
 }
 
-/// p50 and p99 of a stats file's section, us, for the note.
-fn hop_line(stats: &Value) -> String {
-    serde_json::to_string(stats).unwrap_or_default()
+/// A bridge's statistics, one line per topic: the cross-host hop of what it imported (the
+/// sender's stamp mapped onto this host's clock, to the arrival) and the local age at send
+/// of what it exported (the publisher's stamp to the bridge's tap), p50 / p99 in us.
+fn hop_lines(stats: &Value) -> String {
+    let q = |v: &Value, k: &str| {
+        format!(
+            "p50 {:.0} p99 {:.0}",
+            v[k]["p50_us"].as_f64().unwrap_or(f64::NAN),
+            v[k]["p99_us"].as_f64().unwrap_or(f64::NAN)
+        )
+    };
+    let mut out = String::new();
+    for (section, key, what) in [
+        ("imports", "hop_us", "cross-host hop"),
+        ("exports", "local_age_us", "local age at send"),
+    ] {
+        for t in stats[section].as_array().into_iter().flatten() {
+            if t[key]["count"].as_u64().unwrap_or(0) > 0 {
+                out += &format!(
+                    "\n    {:<22} {what}: {}",
+                    t["topic"].as_str().unwrap_or("?"),
+                    q(t, key)
+                );
+            }
+        }
+    }
+    let hb = &stats["heartbeat"];
+    out += &format!(
+        "\n    heartbeat round trip: {}; offset {} ns, bound {} ns",
+        q(hb, "rtt_us"),
+        hb["offset_ns"],
+        hb["offset_bound_ns"]
+    );
+    out
 }
 
 #[test]
@@ -231,11 +268,24 @@ fn two_host_thesis_task_in_real_time_completes_with_the_fingers_on_the_other_hos
     let stats_arm = json(&arm_dir.join("bridge-arm.json"));
     let stats_hand = json(&hand_dir.join("bridge-hand.json"));
     eprintln!(
-        "two-host thesis task: wall {:.1} s\n  bridge-arm: {}\n  bridge-hand: {}",
+        "two-host thesis task: wall {:.1} s\n  bridge-arm:{}\n  bridge-hand:{}",
         t0.elapsed().as_secs_f64(),
-        hop_line(&stats_arm),
-        hop_line(&stats_hand)
+        hop_lines(&stats_arm),
+        hop_lines(&stats_hand)
     );
+    // nothing lost on the way, each host's clock kept: the offset is host B's 1000 s
+    for (st, sign) in [(&stats_arm, 1i64), (&stats_hand, -1)] {
+        for t in st["imports"].as_array().unwrap() {
+            assert_eq!(t["lost"], 0, "{t}");
+        }
+        let off = st["heartbeat"]["offset_ns"].as_i64().unwrap() * sign;
+        let bound = st["heartbeat"]["offset_bound_ns"].as_i64().unwrap();
+        let truth = super::two_host::OFFSET_S as i64 * 1_000_000_000;
+        assert!(
+            (off - truth).abs() <= bound + 50_000,
+            "offset estimate {off} ns, bound {bound} ns, truth {truth} ns"
+        );
+    }
     for (h, n) in [(&hosts.a, "arm"), (&hosts.b, "hand")] {
         assert_host_left_nothing(h, n);
     }
@@ -299,4 +349,56 @@ fn two_host_killing_the_bridge_latches_safe_on_both_sides_and_both_launchers_nam
     for (h, n) in [(&hosts.a, "arm"), (&hosts.b, "hand")] {
         assert_host_left_nothing(h, n);
     }
+}
+
+#[test]
+fn two_host_lockstep_gives_the_one_host_runs_task_and_plant_summary() {
+    // the one-host run, outside the simulated hosts
+    let one = Scratch::new("two-host-ls-one");
+    let run = one.launch("launch/sim-lockstep.toml", &["--quiet", "--no-record"]);
+    run.assert_success();
+    let s = Scratch::new("two-host-ls");
+    let hosts = TwoHosts::new(&s.dir);
+    let t0 = std::time::Instant::now();
+    let mut arm = launch_file(&s, &hosts.a, "arm", LOCKSTEP_FILE, &[]);
+    let mut hand = launch_file(&s, &hosts.b, "hand", LOCKSTEP_FILE, &[]);
+    let st_arm = arm.wait(RUN_TIMEOUT);
+    let wall = t0.elapsed();
+    let st_hand = hand.wait(Duration::from_secs(60));
+    assert!(
+        st_arm.success() && st_hand.success(),
+        "arm: {st_arm}\n{}\nhand: {st_hand}\n{}",
+        arm.stderr(),
+        hand.stderr()
+    );
+    let two = json(&s.dir.join("arm").join("summary.json"));
+    for key in ["task", "plant"] {
+        assert!(
+            two[key] == run.summary[key],
+            "two hosts' {key} section differs from one host's:\n{:#}\n---\n{:#}",
+            two[key],
+            run.summary[key]
+        );
+    }
+    let hand_sum = json(&s.dir.join("hand").join("summary.json"));
+    assert_eq!(hand_sum["result"], "ok", "{hand_sum:#}");
+    let sim = two["plant"]["sim_time_s"].as_f64().unwrap();
+    eprintln!(
+        "lockstep: one host {sim:.2} s simulated in {:.2} s wall (real-time factor {:.2}x); \
+         two hosts in {:.2} s wall (launchers included, real-time factor {:.2}x)",
+        run.wall.as_secs_f64(),
+        sim / run.wall.as_secs_f64(),
+        wall.as_secs_f64(),
+        sim / wall.as_secs_f64()
+    );
+    for dir in ["arm", "hand"] {
+        assert!(
+            s.dir.join(dir).join("run.mcap").is_file(),
+            "no run.mcap on {dir}"
+        );
+    }
+    for (h, n) in [(&hosts.a, "arm"), (&hosts.b, "hand")] {
+        assert_host_left_nothing(h, n);
+    }
+    one.assert_no_shm_leftovers();
 }

@@ -53,12 +53,30 @@ pub enum BridgeError {
         /// what is wrong with it
         why: &'static str,
     },
-    /// `--clock lockstep`.
+    /// In lockstep, `--rate` is not the tick rate.
     #[error(
-        "--clock lockstep: the bridge carries real-time runs only; the lockstep tick barrier \
-         across hosts is still to come (docs/DESIGN.md \"Across hosts\")"
+        "--rate {rate}: in lockstep the bridge runs at the tick rate ({tick_hz} Hz): it is due \
+         every tick on the master's host, and its board ticks with the peer's on the other"
     )]
-    Lockstep,
+    LockstepRate {
+        /// the value given
+        rate: f64,
+        /// the tick rate (`--tick-rate`)
+        tick_hz: f64,
+    },
+    /// `--expect` without `--clock lockstep`.
+    #[error("--expect {value}: a real-time bridge has no lockstep participants to wait for")]
+    ExpectInRealTime {
+        /// the value given
+        value: String,
+    },
+    /// The lockstep barrier across hosts broke: a tick, ack or ready out of order, or an ack
+    /// that did not come.
+    #[error("lockstep across hosts: {what}")]
+    Barrier {
+        /// what happened
+        what: String,
+    },
     /// `--rate` out of its bounds.
     #[error("--rate {rate}: the bridge's poll rate must be within {min}..={max} Hz")]
     Rate {

@@ -50,7 +50,9 @@
 //! comes or goes) and publishes `status/<name>`. `--ready-file` is written once every export
 //! has a subscriber on the peer and, if it imports, an offset estimate exists.
 //! `--stats-file` gets what the bridge measured ([`stats`]) when it ends, however it ends.
-//! Real-time runs only: the lockstep barrier across hosts is still to come.
+//!
+//! In lockstep (`--clock lockstep`) the bridges carry the tick barrier as well, and samples
+//! keep their simulated stamps: see [`lockstep`].
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -73,6 +75,7 @@ use zenoh::sample::Locality;
 
 pub mod clock;
 mod error;
+pub mod lockstep;
 pub mod stats;
 pub mod topics;
 pub mod wire;
@@ -153,6 +156,12 @@ pub struct Cli {
     /// Its folder must exist.
     #[arg(long)]
     pub stats_file: Option<PathBuf>,
+    /// Lockstep only: this host has no clock master, so the bridge is its board's master
+    /// for these participants (names, comma- or space-separated), waiting for them before
+    /// tick 0 and relaying the peer's ticks; without it, the bridge joins this host's
+    /// lockstep run as one participant due every tick, standing in for the peer's.
+    #[arg(long, num_args = 1.., value_delimiter = ',')]
+    pub expect: Vec<String>,
 }
 
 /// What a bridge carries (`--check`).
@@ -259,10 +268,18 @@ fn check_stats_file(path: &Path) -> Result<(), BridgeError> {
 
 /// Checks the command line and resolves the topics; nothing joins the domain.
 pub fn check(cli: &Cli) -> Result<Plan, BridgeError> {
-    if cli.rt.clock == ClockMode::Lockstep {
-        return Err(BridgeError::Lockstep);
-    }
     let rate = cli.rt.rate_or(POLL_HZ);
+    if cli.rt.clock == ClockMode::Lockstep {
+        // the proxy is due every tick and the relay's board ticks with the peer's
+        let tick_hz = 1e9 / cli.rt.tick_ns() as f64;
+        if (rate - tick_hz).abs() > 1e-9 * tick_hz {
+            return Err(BridgeError::LockstepRate { rate, tick_hz });
+        }
+    } else if !cli.expect.is_empty() {
+        return Err(BridgeError::ExpectInRealTime {
+            value: cli.expect.join(","),
+        });
+    }
     if !(MIN_POLL_HZ..=MAX_POLL_HZ).contains(&rate) {
         return Err(BridgeError::Rate {
             rate,
@@ -386,7 +403,7 @@ impl Echoes {
 }
 
 /// `msg` with its header replaced, as a publisher writes it.
-struct WithHeader(AnyMsg, Header);
+pub(crate) struct WithHeader(pub(crate) AnyMsg, pub(crate) Header);
 
 impl MsgVisitor for WithHeader {
     type Output = Option<AnyMsg>;
@@ -1026,6 +1043,16 @@ impl Bridge {
 /// peer's loss ([`BridgeError::PeerLost`]).
 pub fn run(cli: &Cli) -> Result<Outcome, BridgeError> {
     let plan = check(cli)?;
+    if cli.rt.clock == ClockMode::Lockstep {
+        let role = if cli.expect.is_empty() {
+            lockstep::Role::Proxy
+        } else {
+            lockstep::Role::Relay {
+                expect: cli.expect.clone(),
+            }
+        };
+        return lockstep::run(cli, &plan, &role);
+    }
     let mut p = Process::new(&cli.name, &cli.rt)?;
     let rt = p.runtime().clone();
     let mut bridge = Bridge::open(&rt, &plan, cli)?;
@@ -1291,7 +1318,18 @@ mod tests {
                     "--export",
                     "sim/truth",
                 ],
-                "--clock lockstep",
+                "--rate 5000: in lockstep the bridge runs at the tick rate (10000 Hz)",
+            ),
+            (
+                &[
+                    "--zenoh-connect",
+                    "tcp/h:1",
+                    "--expect",
+                    "llc-arm",
+                    "--export",
+                    "sim/truth",
+                ],
+                "--expect llc-arm: a real-time bridge has no lockstep participants",
             ),
             (
                 &[
