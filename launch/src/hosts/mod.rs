@@ -198,9 +198,9 @@ pub struct HostPart {
 fn traffic(procs: &[&ProcessSpec]) -> Result<(BTreeSet<String>, BTreeSet<String>), String> {
     let (mut pubs, mut reads) = (BTreeSet::new(), BTreeSet::new());
     for p in procs {
-        if let Some((pu, re)) = roles::topics_of(p)? {
-            pubs.extend(pu);
-            reads.extend(re);
+        if let Some(t) = roles::topics_of(p)? {
+            pubs.extend(t.publishes);
+            reads.extend(t.reads);
             pubs.insert(paths::STATUS.replace("{name}", &p.name));
         }
     }

@@ -99,10 +99,19 @@ fn instances(pattern: &str, finger: Option<usize>) -> Vec<String> {
     }
 }
 
+/// What one process publishes and what it reads, as concrete paths.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Traffic {
+    /// topics it publishes
+    pub publishes: Vec<String>,
+    /// topics it reads
+    pub reads: Vec<String>,
+}
+
 /// What process `p` publishes and reads, as concrete paths; `Ok(None)` for an observer.
 /// A binary the table does not know, or a `--finger` that is not a finger, is an error
 /// naming it.
-pub fn topics_of(p: &ProcessSpec) -> Result<Option<(Vec<String>, Vec<String>)>, String> {
+pub fn topics_of(p: &ProcessSpec) -> Result<Option<Traffic>, String> {
     let bin = bin_name(p);
     if OBSERVERS.contains(&bin) {
         return Ok(None);
@@ -147,5 +156,5 @@ pub fn topics_of(p: &ProcessSpec) -> Result<Option<(Vec<String>, Vec<String>)>, 
         .iter()
         .flat_map(|t| instances(t, finger))
         .collect();
-    Ok(Some((publishes, reads)))
+    Ok(Some(Traffic { publishes, reads }))
 }
