@@ -58,6 +58,8 @@ pub const VERSION: u8 = 1;
 const READY_EVERY: Duration = Duration::from_millis(100);
 /// How often a waiting side looks at the stop flag and its peer.
 const LOOK_EVERY: Duration = Duration::from_millis(20);
+/// How long a bridge keeps its publishers after the peer's bye ([`linger`]).
+const LINGER: Duration = Duration::from_millis(300);
 /// How long the relay waits for its participants before tick 0 (plant-sim's default).
 const REGISTER_TIMEOUT: Duration = Duration::from_secs(60);
 /// Samples a bridge remembers having published on an exchanged topic, to not send them back.
@@ -489,6 +491,23 @@ impl Link {
     }
 }
 
+/// After the peer's bye: the last samples it sent stay published a moment longer, so that
+/// this host's readers (its launcher, following `task/state`) see them before the bridge and
+/// its publishers go.
+fn linger(link: &mut Link, stop: &StopFlag) -> Result<(), BridgeError> {
+    let end = Instant::now() + LINGER;
+    while Instant::now() < end && !stop.is_set() {
+        match link.until_ctl(stop, Some(LOOK_EVERY)) {
+            // the peer closes its session after its bye
+            Err(BridgeError::PeerLost { .. }) => break,
+            r => {
+                r?;
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Waits until the peer bridge listens, then writes the ready file.
 fn wait_for_peer(link: &mut Link, cli: &Cli, stop: &StopFlag) -> Result<bool, BridgeError> {
     while !link.peer_listens()? {
@@ -560,8 +579,10 @@ pub fn run(cli: &Cli, plan: &Plan, role: &Role) -> Result<Outcome, BridgeError> 
             ),
         }
     })();
-    // a bye on every way out but a lost peer: the other side then ends at once
+    // a bye on every way out but a lost peer, after what the taps still hold (mlc-master's
+    // last task/state, sent after the master's last tick): the other side then ends at once
     if !matches!(result, Err(BridgeError::PeerLost { .. })) {
+        let _ = link.send_samples();
         let _ = link.send_ctl(Frame::Bye(&cli.name));
     }
     let ended = match &result {
@@ -648,6 +669,7 @@ fn proxy_loop(
                     Some(Ctl::Ready(_)) => continue,
                     Some(Ctl::Bye(peer)) => {
                         tracing::info!(tick = k, peer, "peer ended the run");
+                        linger(link, stop)?;
                         return Ok(End::PeerEnded(peer));
                     }
                     Some(other) => {
@@ -724,6 +746,7 @@ fn relay_loop(
             }
             Some(Ctl::Bye(peer)) => {
                 tracing::info!(peer, "peer ended the run");
+                linger(link, stop)?;
                 return Ok(End::PeerEnded(peer));
             }
             Some(other) => {
