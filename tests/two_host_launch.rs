@@ -402,3 +402,79 @@ fn two_host_lockstep_gives_the_one_host_runs_task_and_plant_summary() {
     }
     one.assert_no_shm_leftovers();
 }
+
+#[test]
+fn two_host_a_controller_dying_on_one_host_raises_estop_on_the_other() {
+    let s = Scratch::new("two-host-estop");
+    let hosts = TwoHosts::new(&s.dir);
+    let mut arm = launch(&s, &hosts.a, "arm", &["--no-record"]);
+    let mut hand = launch(&s, &hosts.b, "hand", &["--no-record"]);
+    let (arm_dir, hand_dir) = (s.dir.join("arm"), s.dir.join("hand"));
+    arm.wait_for("started ", Duration::from_secs(90));
+    hand.wait_for("started ", Duration::from_secs(90));
+    std::thread::sleep(Duration::from_secs(8));
+    assert!(arm.running() && hand.running(), "a launcher ended early");
+    let victim = pid_in_host(&hand_dir, "llc-finger-1");
+    let killed = unix_now_ns();
+    in_host(&hosts.b, &format!("kill -KILL {victim}"));
+    let st_hand = hand.wait(Duration::from_secs(30));
+    let st_arm = arm.wait(Duration::from_secs(30));
+    let (err_arm, err_hand) = (arm.stderr(), hand.stderr());
+    assert_eq!(st_hand.code(), Some(3), "hand: {st_hand}\n{err_hand}");
+    assert!(
+        err_hand.contains("\"llc-finger-1\" died") && err_hand.contains("SIGKILL"),
+        "{err_hand}"
+    );
+    // host hand's estop crossed: llc-arm on host arm, which reads nothing from host hand,
+    // latched SAFE for it
+    let (at, line) = safe_latch(&arm_dir, "llc-arm").expect("llc-arm never latched SAFE");
+    assert!(line.contains("Estop"), "llc-arm: {line}");
+    let after = Duration::from_nanos(at.saturating_sub(killed));
+    assert!(
+        after <= Duration::from_secs(1),
+        "llc-arm latched SAFE {after:?} after the kill on the other host: {line}"
+    );
+    // host arm's run failed: the task did not complete
+    assert_ne!(st_arm.code(), Some(0), "arm: {st_arm}\n{err_arm}");
+    for (h, n) in [(&hosts.a, "arm"), (&hosts.b, "hand")] {
+        assert_host_left_nothing(h, n);
+    }
+}
+
+#[test]
+fn two_host_a_host_vanishing_leaves_the_other_safe_and_its_launcher_naming_the_peer() {
+    let s = Scratch::new("two-host-gone");
+    let mut hosts = TwoHosts::new(&s.dir);
+    let mut arm = launch(&s, &hosts.a, "arm", &["--no-record"]);
+    let mut hand = launch(&s, &hosts.b, "hand", &["--no-record"]);
+    let arm_dir = s.dir.join("arm");
+    arm.wait_for("started ", Duration::from_secs(90));
+    hand.wait_for("started ", Duration::from_secs(90));
+    std::thread::sleep(Duration::from_secs(8));
+    assert!(arm.running() && hand.running(), "a launcher ended early");
+    // the hand's machine goes: every process of host hand at once
+    let killed = unix_now_ns();
+    hosts.b.vanish();
+    let st_arm = arm.wait(Duration::from_secs(30));
+    let err_arm = arm.stderr();
+    // mlc-master's stale inputs or the bridge's lost peer end the run first, whichever
+    // comes first; the launcher names the lost host either way
+    assert!(
+        matches!(st_arm.code(), Some(1 | 3)),
+        "arm: {st_arm}\n{err_arm}"
+    );
+    assert!(
+        err_arm.contains("host \"hand\" was lost: bridge-arm: peer bridge-hand lost: "),
+        "host arm's launcher must name the host it lost:\n{err_arm}"
+    );
+    let sum = json(&arm_dir.join("summary.json"));
+    assert!(sum["host"]["peer_lost"].is_string(), "{sum:#}");
+    let (at, line) = safe_latch(&arm_dir, "mlc-master").expect("mlc-master never latched SAFE");
+    let after = Duration::from_nanos(at.saturating_sub(killed));
+    assert!(
+        after <= SAFE_WITHIN,
+        "mlc-master latched SAFE {after:?} after host hand went (bound {SAFE_WITHIN:?}): {line}"
+    );
+    drop(hand);
+    assert_host_left_nothing(&hosts.a, "arm");
+}

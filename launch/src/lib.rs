@@ -559,7 +559,15 @@ pub fn lib_main(cli: Cli) -> Result<Report, LaunchError> {
     };
     let mut doc = summary::collect(&run_dir, launch.run.clock.name(), &outcome, ended.as_str());
     if let Some(p) = &part {
-        summary::add_host(&mut doc, p, last_phase.as_deref());
+        let lost = hosts::peer_lost(&run_dir, p);
+        if let Some(why) = &lost {
+            say!(
+                "host {:?} was lost: {}: {why}",
+                p.peer,
+                hosts::bridge_name(&p.host)
+            );
+        }
+        summary::add_host(&mut doc, p, last_phase.as_deref(), lost.as_deref());
     }
     summary::write(&run_dir, &doc, &loops)?;
     handarm_runtime::print_quiet(format_args!("{}", summary::render(&doc, &loops, wall_s)));

@@ -52,10 +52,16 @@ pub fn collect(run_dir: &Path, clock: &str, outcome: &str, ended: &str) -> Value
 }
 
 /// Adds what a host of a split run knows to its summary: a `host` section (the host, its
-/// peer, the topics its bridge carried, the last task phase it saw) and, for the task or the
+/// peer, the topics its bridge carried, the last task phase it saw, how its bridge lost the
+/// peer if it did) and, for the task or the
 /// plant running on the other host, `{"on_host": ...}` in place of their sections; the
 /// result is judged again ([`verdict`]).
-pub fn add_host(doc: &mut Value, part: &crate::hosts::HostPart, last_phase: Option<&str>) {
+pub fn add_host(
+    doc: &mut Value,
+    part: &crate::hosts::HostPart,
+    last_phase: Option<&str>,
+    peer_lost: Option<&str>,
+) {
     for (key, here, bin) in [
         ("task", part.task_here, "mlc-master"),
         ("plant", part.plant_here, "plant-sim"),
@@ -74,6 +80,7 @@ pub fn add_host(doc: &mut Value, part: &crate::hosts::HostPart, last_phase: Opti
         "imports": part.imports,
         "exchanged": part.exchanged,
         "last_task_phase": last_phase,
+        "peer_lost": peer_lost,
     });
     let (ok, _) = verdict(doc);
     doc["result"] = json!(if ok { "ok" } else { "failed" });

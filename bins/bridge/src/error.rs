@@ -114,10 +114,12 @@ pub enum BridgeError {
         name: String,
     },
     /// The peer was seen, then went silent without a bye.
-    #[error("peer {peer} lost: no heartbeat for {silent_ms} ms (it left without a bye)")]
+    #[error("peer {peer} lost: {how} (it left without a bye)")]
     PeerLost {
         /// the peer bridge's `--name`
         peer: String,
+        /// how it was found lost: no heartbeat for a lease, or its connection closed
+        how: String,
         /// how long nothing came from it, ms
         silent_ms: u64,
     },

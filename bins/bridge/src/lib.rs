@@ -906,6 +906,23 @@ impl Bridge {
                 tracing::error!(peer = p.name, silent_ms, "peer {} lost", p.name);
                 return Err(BridgeError::PeerLost {
                     peer: p.name.clone(),
+                    how: format!("no heartbeat for {silent_ms} ms"),
+                    silent_ms,
+                });
+            }
+            // a connection closed by the peer's host (its process died, its machine went
+            // down cleanly) is known at once; a silent link only after the lease
+            let connected = self.session.info().peers_zid().wait().next().is_some();
+            if !connected {
+                tracing::error!(
+                    peer = p.name,
+                    silent_ms,
+                    "peer {} lost: connection closed",
+                    p.name
+                );
+                return Err(BridgeError::PeerLost {
+                    peer: p.name.clone(),
+                    how: "its connection closed".into(),
                     silent_ms,
                 });
             }

@@ -468,7 +468,8 @@ impl Link {
                 if self.peer_gone()? {
                     return Err(BridgeError::PeerLost {
                         peer: "the peer bridge".into(),
-                        silent_ms: crate::LEASE_MS,
+                        how: "its connection closed".into(),
+                        silent_ms: start.elapsed().as_millis() as u64,
                     });
                 }
             }

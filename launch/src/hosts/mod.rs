@@ -320,6 +320,17 @@ fn lockstep_roles(launch: &LaunchFile, bridge: &mut ProcessSpec, processes: &mut
     }
 }
 
+/// What the host's bridge said when it lost its peer (its log's `peer ... lost: ...` line),
+/// if it did: the other host went away, whatever else the run's end names.
+pub fn peer_lost(run_dir: &std::path::Path, part: &HostPart) -> Option<String> {
+    let log = run_dir.join(format!("{}.log", bridge_name(&part.host)));
+    let text = std::fs::read_to_string(log).ok()?;
+    text.lines()
+        .rev()
+        .find(|l| l.starts_with("bridge: peer ") && l.contains(" lost: "))
+        .map(|l| l.trim_start_matches("bridge: ").to_owned())
+}
+
 /// The bridge process of host `me`.
 fn bridge_spec(
     launch: &LaunchFile,
