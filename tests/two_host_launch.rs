@@ -360,8 +360,9 @@ fn two_host_lockstep_gives_the_one_host_runs_task_and_plant_summary() {
     let s = Scratch::new("two-host-ls");
     let hosts = TwoHosts::new(&s.dir);
     let t0 = std::time::Instant::now();
-    let mut arm = launch_file(&s, &hosts.a, "arm", LOCKSTEP_FILE, &[]);
-    let mut hand = launch_file(&s, &hosts.b, "hand", LOCKSTEP_FILE, &[]);
+    // unrecorded like the one-host run, so that the two wall times compare
+    let mut arm = launch_file(&s, &hosts.a, "arm", LOCKSTEP_FILE, &["--no-record"]);
+    let mut hand = launch_file(&s, &hosts.b, "hand", LOCKSTEP_FILE, &["--no-record"]);
     let st_arm = arm.wait(RUN_TIMEOUT);
     let wall = t0.elapsed();
     let st_hand = hand.wait(Duration::from_secs(60));
@@ -384,18 +385,29 @@ fn two_host_lockstep_gives_the_one_host_runs_task_and_plant_summary() {
     assert_eq!(hand_sum["result"], "ok", "{hand_sum:#}");
     let sim = two["plant"]["sim_time_s"].as_f64().unwrap();
     eprintln!(
-        "lockstep: one host {sim:.2} s simulated in {:.2} s wall (real-time factor {:.2}x); \
-         two hosts in {:.2} s wall (launchers included, real-time factor {:.2}x)",
+        "lockstep, unrecorded: one host {sim:.2} s simulated in {:.2} s wall (real-time factor \
+         {:.2}x); two hosts in {:.2} s wall (real-time factor {:.2}x), launchers included",
         run.wall.as_secs_f64(),
         sim / run.wall.as_secs_f64(),
         wall.as_secs_f64(),
         sim / wall.as_secs_f64()
     );
-    for dir in ["arm", "hand"] {
-        assert!(
-            s.dir.join(dir).join("run.mcap").is_file(),
-            "no run.mcap on {dir}"
+    let q = |v: &Value, k: &str| v["tick_us"][k].as_f64().unwrap_or(f64::NAN);
+    for name in ["arm", "hand"] {
+        let st = json(&s.dir.join(name).join(format!("bridge-{name}.json")));
+        eprintln!(
+            "  bridge-{name} ({}): {} ticks, {} p50 {:.0} us, p99 {:.0} us",
+            st["role"].as_str().unwrap_or("?"),
+            st["ticks"],
+            if name == "arm" {
+                "tick round trip"
+            } else {
+                "tick on the board"
+            },
+            q(&st, "p50_us"),
+            q(&st, "p99_us")
         );
+        assert!(st["ticks"].as_u64().unwrap() > 1000, "{st}");
     }
     for (h, n) in [(&hosts.a, "arm"), (&hosts.b, "hand")] {
         assert_host_left_nothing(h, n);
