@@ -13,6 +13,9 @@
 //! | `rate_hz` | [`RATE_HZ`] = 1 Hz to 100 kHz | |
 //! | lockstep tick rate (plant-sim's `--tick-rate`, default 10 kHz) | [`RATE_HZ`] | |
 //!
+//! A run split over two machines has two `[[host]]` sections (`name`, `address`) and a
+//! `host` on every process; [`crate::hosts`] checks them and cuts out one host's part.
+//!
 //! In lockstep, every process that takes the common arguments must be given the clock
 //! master's tick rate (`--tick-rate`, or none when the master has none), and its `rate_hz`
 //! must divide that tick rate (a whole number of ticks per period); `--domain`, `--clock`

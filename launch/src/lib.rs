@@ -402,11 +402,20 @@ pub fn lib_main(cli: Cli) -> Result<Report, LaunchError> {
         let (name, arg) = extra
             .split_once('=')
             .ok_or_else(|| bad(format!("--arg {extra:?} is not PROCESS=ARG")))?;
+        let elsewhere = part
+            .as_ref()
+            .filter(|p| p.remote.iter().any(|r| r == name))
+            .map(|p| format!(" on this host ({name:?} runs on host {:?})", p.peer))
+            .unwrap_or_default();
         let p = launch
             .processes
             .iter_mut()
             .find(|p| p.name == name)
-            .ok_or_else(|| bad(format!("--arg {extra:?}: no process named {name:?}")))?;
+            .ok_or_else(|| {
+                bad(format!(
+                    "--arg {extra:?}: no process named {name:?}{elsewhere}"
+                ))
+            })?;
         p.args.push(arg.to_owned());
     }
     // the edited process set obeys the launch file's rules too
@@ -477,6 +486,19 @@ pub fn lib_main(cli: Cli) -> Result<Report, LaunchError> {
         bin_dir,
         run_dir: run_dir.clone(),
         echo: !cli.quiet,
+        // in real time, the host that ends the run keeps its world (plant-sim) until the
+        // other host has stopped its controllers, so that their sensors stay fresh to the
+        // end; in lockstep time stands still between ticks, so nothing goes stale
+        outlived_by: part
+            .as_ref()
+            .filter(|p| p.ends_here && launch.run.clock == ClockMode::Realtime)
+            .and_then(|p| {
+                let world = launch.processes.iter().find(|s| config::is_master(s))?;
+                Some(supervisor::Outliver {
+                    child: hosts::bridge_name(&p.host),
+                    before: world.name.clone(),
+                })
+            }),
     };
     // a split run's launcher watches the other host's processes too (their status crosses)
     let names: Vec<String> = launch

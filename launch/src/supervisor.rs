@@ -36,6 +36,20 @@ pub struct RunOptions {
     pub run_dir: PathBuf,
     /// echo the children's log lines, prefixed with their names, to stdout
     pub echo: bool,
+    /// when the run completes, stop the children in reverse order as always, but before
+    /// stopping `before` give `child` up to the stop grace to exit by itself (a split run's
+    /// world, plant-sim, waits for the bridge, which exits at the other host's bye: that
+    /// host's controllers stop before the world whose sensors they read)
+    pub outlived_by: Option<Outliver>,
+}
+
+/// See [`RunOptions::outlived_by`].
+#[derive(Debug, Clone)]
+pub struct Outliver {
+    /// the child that should exit by itself first
+    pub child: String,
+    /// the child that is stopped only after it
+    pub before: String,
 }
 
 /// What the supervisor reports to the code that drives it (estop, progress, summary).
@@ -103,6 +117,8 @@ pub struct Supervisor {
     children: Vec<Running>,
     /// where each child's `<name>.log` is
     log_dir: PathBuf,
+    /// [`RunOptions::outlived_by`]
+    outlived_by: Option<Outliver>,
     grace: Duration,
     timeout: Duration,
 }
@@ -241,6 +257,7 @@ impl Supervisor {
         let mut sup = Supervisor {
             children: Vec::new(),
             log_dir: opts.run_dir.clone(),
+            outlived_by: opts.outlived_by.clone(),
             grace: secs(launch.run.stop_grace_s),
             timeout: secs(launch.run.timeout_s),
         };
@@ -371,7 +388,7 @@ impl Supervisor {
                 };
                 c.status = Some(st);
                 if c.ends_run && st.success() {
-                    self.stop_all();
+                    self.stop_completed();
                     return Ok(RunOutcome::Completed);
                 }
                 let (name, ends_run) = (c.name.clone(), c.ends_run);
@@ -408,6 +425,44 @@ impl Supervisor {
             }
             std::thread::sleep(POLL);
         }
+    }
+
+    /// Stops a completed run: as [`Self::stop_all`], with [`RunOptions::outlived_by`].
+    fn stop_completed(&mut self) {
+        if let Some(o) = self.outlived_by.clone() {
+            for i in (0..self.children.len()).rev() {
+                if self.children[i].name == o.before {
+                    self.wait_for_exit(&o.child);
+                }
+                let c = &mut self.children[i];
+                if c.status.is_none() {
+                    c.status = Some(terminate(&mut c.child, self.grace));
+                }
+            }
+        }
+        self.stop_all();
+    }
+
+    /// Waits up to the stop grace for child `name` to exit by itself.
+    fn wait_for_exit(&mut self, name: &str) {
+        let deadline = Instant::now() + self.grace;
+        while Instant::now() < deadline {
+            let Some(c) = self.children.iter_mut().find(|c| c.name == name) else {
+                return;
+            };
+            if c.status.is_some() {
+                return;
+            }
+            if let Ok(Some(st)) = c.child.try_wait() {
+                c.status = Some(st);
+                return;
+            }
+            std::thread::sleep(POLL);
+        }
+        crate::say!(
+            "{name} did not end within {:?}; stopping the rest",
+            self.grace
+        );
     }
 
     /// Stops every child still running, in reverse start order: SIGTERM, then SIGKILL
