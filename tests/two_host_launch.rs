@@ -330,7 +330,12 @@ fn two_host_killing_the_bridge_latches_safe_on_both_sides_and_both_launchers_nam
             after <= SAFE_WITHIN,
             "{p} latched SAFE {after:?} after the kill (bound {SAFE_WITHIN:?}): {line}"
         );
-        assert!(line.contains("StaleInput"), "{p}: {line}");
+        // its stale tip_ref, or host hand's estop when its bridge saw the connection close
+        // first: either within the bound
+        assert!(
+            line.contains("StaleInput") || line.contains("Estop"),
+            "{p}: {line}"
+        );
         latches.push((p, after));
     }
     let (at, line) = safe_latch(&arm_dir, "mlc-master").expect("mlc-master never latched SAFE");
