@@ -50,6 +50,18 @@ fn launch_file(s: &Scratch, host: &SimHost, name: &str, file: &str, extra: &[&st
     )
 }
 
+/// Both hosts' launchers, unrecorded, started and 8 s into the task: past the controllers'
+/// start-up grace, the grasp closing. (host arm's, host hand's)
+fn into_the_task(s: &Scratch, hosts: &TwoHosts) -> (HostProcess, HostProcess) {
+    let mut arm = launch(s, &hosts.a, "arm", &["--no-record"]);
+    let mut hand = launch(s, &hosts.b, "hand", &["--no-record"]);
+    arm.wait_for("started ", Duration::from_secs(90));
+    hand.wait_for("started ", Duration::from_secs(90));
+    std::thread::sleep(Duration::from_secs(8));
+    assert!(arm.running() && hand.running(), "a launcher ended early");
+    (arm, hand)
+}
+
 fn json(path: &Path) -> Value {
     let text = std::fs::read_to_string(path)
         .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
@@ -295,14 +307,8 @@ fn two_host_thesis_task_in_real_time_completes_with_the_fingers_on_the_other_hos
 fn two_host_killing_the_bridge_latches_safe_on_both_sides_and_both_launchers_name_it() {
     let s = Scratch::new("two-host-kill");
     let hosts = TwoHosts::new(&s.dir);
-    let mut arm = launch(&s, &hosts.a, "arm", &["--no-record"]);
-    let mut hand = launch(&s, &hosts.b, "hand", &["--no-record"]);
+    let (mut arm, mut hand) = into_the_task(&s, &hosts);
     let (arm_dir, hand_dir) = (s.dir.join("arm"), s.dir.join("hand"));
-    arm.wait_for("started ", Duration::from_secs(90));
-    hand.wait_for("started ", Duration::from_secs(90));
-    // into the task: past the controllers' start-up grace, the grasp closing
-    std::thread::sleep(Duration::from_secs(8));
-    assert!(arm.running() && hand.running(), "a launcher ended early");
     let victim = pid_in_host(&arm_dir, "bridge-arm");
     let killed = unix_now_ns();
     in_host(&hosts.a, &format!("kill -KILL {victim}"));
@@ -424,13 +430,8 @@ fn two_host_lockstep_gives_the_one_host_runs_task_and_plant_summary() {
 fn two_host_a_controller_dying_on_one_host_raises_estop_on_the_other() {
     let s = Scratch::new("two-host-estop");
     let hosts = TwoHosts::new(&s.dir);
-    let mut arm = launch(&s, &hosts.a, "arm", &["--no-record"]);
-    let mut hand = launch(&s, &hosts.b, "hand", &["--no-record"]);
+    let (mut arm, mut hand) = into_the_task(&s, &hosts);
     let (arm_dir, hand_dir) = (s.dir.join("arm"), s.dir.join("hand"));
-    arm.wait_for("started ", Duration::from_secs(90));
-    hand.wait_for("started ", Duration::from_secs(90));
-    std::thread::sleep(Duration::from_secs(8));
-    assert!(arm.running() && hand.running(), "a launcher ended early");
     let victim = pid_in_host(&hand_dir, "llc-finger-1");
     let killed = unix_now_ns();
     in_host(&hosts.b, &format!("kill -KILL {victim}"));
@@ -462,13 +463,8 @@ fn two_host_a_controller_dying_on_one_host_raises_estop_on_the_other() {
 fn two_host_a_host_vanishing_leaves_the_other_safe_and_its_launcher_naming_the_peer() {
     let s = Scratch::new("two-host-gone");
     let mut hosts = TwoHosts::new(&s.dir);
-    let mut arm = launch(&s, &hosts.a, "arm", &["--no-record"]);
-    let mut hand = launch(&s, &hosts.b, "hand", &["--no-record"]);
+    let (mut arm, hand) = into_the_task(&s, &hosts);
     let arm_dir = s.dir.join("arm");
-    arm.wait_for("started ", Duration::from_secs(90));
-    hand.wait_for("started ", Duration::from_secs(90));
-    std::thread::sleep(Duration::from_secs(8));
-    assert!(arm.running() && hand.running(), "a launcher ended early");
     // the hand's machine goes: every process of host hand at once
     let killed = unix_now_ns();
     hosts.b.vanish();

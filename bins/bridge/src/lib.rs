@@ -1056,6 +1056,28 @@ impl Bridge {
     }
 }
 
+/// How a bridge ended, as its statistics file says (`ended`).
+pub(crate) fn ended_word(result: &Result<End, BridgeError>) -> &'static str {
+    match result {
+        Ok(End::Stopped) => "stopped",
+        Ok(End::PeerEnded(_)) => "peer_ended",
+        Err(BridgeError::PeerLost { .. }) => "peer_lost",
+        Err(_) => "error",
+    }
+}
+
+/// Writes `--stats-file`, if given, however the bridge ended.
+pub(crate) fn write_stats(cli: &Cli, report: &serde_json::Value) -> Result<(), BridgeError> {
+    let Some(path) = &cli.stats_file else {
+        return Ok(());
+    };
+    let text = serde_json::to_string_pretty(report).unwrap_or_default() + "\n";
+    std::fs::write(path, text).map_err(|e| BridgeError::StatsFile {
+        path: path.clone(),
+        why: format!("cannot be written: {e}"),
+    })
+}
+
 /// Runs the bridge until SIGINT/SIGTERM (then it sends its bye), the peer's bye, or the
 /// peer's loss ([`BridgeError::PeerLost`]).
 pub fn run(cli: &Cli) -> Result<Outcome, BridgeError> {
@@ -1132,27 +1154,13 @@ pub fn run(cli: &Cli) -> Result<Outcome, BridgeError> {
         bridge.bye()?;
         Ok::<_, BridgeError>(End::Stopped)
     })();
-    let ended = match &result {
-        Ok(End::Stopped) => "stopped",
-        Ok(End::PeerEnded(_)) => "peer_ended",
-        Err(BridgeError::PeerLost { .. }) => "peer_lost",
-        Err(_) => "error",
-    };
     let done = bridge.done();
-    let report = bridge.stats(ended);
+    let report = bridge.stats(ended_word(&result));
     let cycles = stats.cycles;
     drop(bridge);
-    let written = cli.stats_file.as_ref().map(|path| {
-        let text = serde_json::to_string_pretty(&report).unwrap_or_default() + "\n";
-        std::fs::write(path, text).map_err(|e| BridgeError::StatsFile {
-            path: path.clone(),
-            why: format!("cannot be written: {e}"),
-        })
-    });
+    let written = write_stats(cli, &report);
     let end = result?;
-    if let Some(w) = written {
-        w?;
-    }
+    written?;
     p.finish(
         period,
         RunSummary {

@@ -46,7 +46,7 @@ use zenoh::qos::{CongestionControl, Priority};
 
 use crate::{
     BridgeError, Cli, Crossing, Done, End, Histogram, KEY_PREFIX, Outcome, Plan, WithHeader,
-    zenoh_config, zenoh_err,
+    ended_word, write_stats, zenoh_config, zenoh_err,
 };
 
 /// The first bytes of every lockstep frame.
@@ -322,7 +322,7 @@ impl Link {
 
     fn put(&self) -> Result<(), BridgeError> {
         self.tx
-            .put(self.frame.clone())
+            .put(self.frame.as_slice())
             .wait()
             .map_err(zenoh_err("put of a lockstep frame"))
     }
@@ -335,9 +335,10 @@ impl Link {
     /// Sends every sample the taps hold, oldest first per topic.
     fn send_samples(&mut self) -> Result<(), BridgeError> {
         let mut failed = None;
-        let mut frames = Vec::new();
+        let (tx, cdr, frame, own) = (&self.tx, &mut self.cdr, &mut self.frame, &self.own);
+        let sent = &mut self.done.exported;
         for o in &mut self.outgoing {
-            let (cdr, own, path) = (&mut self.cdr, &self.own, &o.crossing.path);
+            let path = &o.crossing.path;
             o.tap.drain_any(&mut |m| {
                 if failed.is_some() {
                     return;
@@ -350,7 +351,6 @@ impl Link {
                     });
                     return;
                 }
-                let stamp_ns = m.header().stamp_ns;
                 if o.both_ways {
                     let plain = unnumbered(&m);
                     if own
@@ -360,26 +360,21 @@ impl Link {
                         return;
                     }
                 }
-                let mut frame = Vec::new();
                 Frame::Data {
                     path,
-                    stamp_ns,
+                    stamp_ns: m.header().stamp_ns,
                     type_name: m.msg_type().type_name(),
                     cdr,
                 }
-                .encode(&mut frame);
-                frames.push(frame);
+                .encode(frame);
+                match tx.put(frame.as_slice()).wait() {
+                    Ok(()) => *sent += 1,
+                    Err(e) => failed = Some(zenoh_err("put of a lockstep sample")(e)),
+                }
             })?;
             if let Some(e) = failed.take() {
                 return Err(e);
             }
-        }
-        for f in frames {
-            self.tx
-                .put(f)
-                .wait()
-                .map_err(zenoh_err("put of a lockstep sample"))?;
-            self.done.exported += 1;
         }
         Ok(())
     }
@@ -586,12 +581,7 @@ pub fn run(cli: &Cli, plan: &Plan, role: &Role) -> Result<Outcome, BridgeError> 
         let _ = link.send_samples();
         let _ = link.send_ctl(Frame::Bye(&cli.name));
     }
-    let ended = match &result {
-        Ok(End::Stopped) => "stopped",
-        Ok(End::PeerEnded(_)) => "peer_ended",
-        Err(BridgeError::PeerLost { .. }) => "peer_lost",
-        Err(_) => "error",
-    };
+    let ended = ended_word(&result);
     let done = link.done;
     let report = json!({
         "bridge": cli.name,
@@ -605,17 +595,9 @@ pub fn run(cli: &Cli, plan: &Plan, role: &Role) -> Result<Outcome, BridgeError> 
         "echoes": done.echoes,
     });
     drop(link);
-    let written = cli.stats_file.as_ref().map(|path| {
-        let text = serde_json::to_string_pretty(&report).unwrap_or_default() + "\n";
-        std::fs::write(path, text).map_err(|e| BridgeError::StatsFile {
-            path: path.clone(),
-            why: format!("cannot be written: {e}"),
-        })
-    });
+    let written = write_stats(cli, &report);
     let end = result?;
-    if let Some(w) = written {
-        w?;
-    }
+    written?;
     p.finish(
         dt_ns,
         RunSummary {
